@@ -1,0 +1,88 @@
+// Boundary checks shared by the binding files: every array is checked once
+// here (dtype, shape, contiguity, finiteness), so the kernels can trust it.
+#pragma once
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include <cmath>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace romo::bind {
+namespace py = pybind11;
+
+enum class Precision { f32, f64 };
+
+inline std::string shape_str(const py::array& a) {
+  std::ostringstream s;
+  s << "(";
+  for (py::ssize_t i = 0; i < a.ndim(); ++i) s << (i ? ", " : "") << a.shape(i);
+  s << (a.ndim() == 1 ? ",)" : ")");
+  return s.str();
+}
+
+[[noreturn]] inline void fail(const std::string& msg) { throw py::value_error(msg); }
+
+// float32 or float64, nothing else (no silent casts of ints or halves).
+inline Precision precision_of(const py::array& a, const char* name) {
+  if (a.dtype().is(py::dtype::of<float>())) return Precision::f32;
+  if (a.dtype().is(py::dtype::of<double>())) return Precision::f64;
+  fail(std::string(name) + ": expected a float32 or float64 array, got dtype " +
+       std::string(py::str(a.dtype())));
+}
+
+inline void same_precision(const py::array& a, const char* name, Precision p) {
+  if (precision_of(a, name) != p)
+    fail(std::string(name) + ": dtype " + std::string(py::str(a.dtype())) +
+         " differs from the first array's; pass all float arrays in one precision");
+}
+
+// C-contiguous view of `a` with the dtype checked by the caller (copies only
+// when `a` is strided).
+template <class T>
+py::array_t<T, py::array::c_style> contiguous(const py::array& a) {
+  return py::array_t<T, py::array::c_style>::ensure(a);
+}
+
+// `expected` uses -1 for "any size"; `dims` names the axes for the message.
+inline void check_shape(const py::array& a, const char* name, const std::vector<py::ssize_t>& expected,
+                        const char* dims) {
+  bool ok = a.ndim() == static_cast<py::ssize_t>(expected.size());
+  for (size_t i = 0; ok && i < expected.size(); ++i) ok = expected[i] < 0 || a.shape(i) == expected[i];
+  if (!ok) fail(std::string(name) + ": expected shape " + dims + ", got " + shape_str(a));
+}
+
+template <class T>
+void check_finite(const T* x, py::ssize_t n, const char* name) {
+  for (py::ssize_t i = 0; i < n; ++i)
+    if (!std::isfinite(x[i])) fail(std::string(name) + ": contains NaN or inf (at flat index " + std::to_string(i) + ")");
+}
+
+// Integer arrays (counts, offsets, parents, ids): any integer dtype, read as int64.
+inline py::array_t<int64_t, py::array::c_style> int64_array(const py::array& a, const char* name) {
+  if (a.dtype().kind() != 'i' && a.dtype().kind() != 'u')
+    fail(std::string(name) + ": expected an integer array, got dtype " + std::string(py::str(a.dtype())));
+  return py::array_t<int64_t, py::array::c_style | py::array::forcecast>::ensure(a);
+}
+
+// Per-item valid counts: None means all `full` valid; else (B,) ints in [0, full].
+inline std::vector<int64_t> counts_or_full(const py::object& counts, py::ssize_t B, int64_t full, const char* name) {
+  if (counts.is_none()) return std::vector<int64_t>(B, full);
+  const auto c = int64_array(py::array::ensure(counts), name);
+  if (!c) fail(std::string(name) + ": expected an integer array or None");
+  check_shape(c, name, {B}, "(B,)");
+  std::vector<int64_t> out(c.data(), c.data() + B);
+  for (py::ssize_t b = 0; b < B; ++b)
+    if (out[b] < 0 || out[b] > full)
+      fail(std::string(name) + "[" + std::to_string(b) + "] = " + std::to_string(out[b]) + ": expected 0 <= count <= " +
+           std::to_string(full));
+  return out;
+}
+
+template <class T>
+py::array_t<T> empty(std::vector<py::ssize_t> shape) {
+  return py::array_t<T>(shape);
+}
+
+}  // namespace romo::bind

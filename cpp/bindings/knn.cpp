@@ -1,0 +1,100 @@
+#include "arrays.h"
+#include "knn.h"
+
+namespace romo::bind {
+namespace {
+
+
+template <class T>
+py::tuple knn_t(const py::array& x_in, const std::vector<int64_t>& counts, int64_t k, bool positions) {
+  const auto x = contiguous<T>(x_in);
+  const py::ssize_t B = x.shape(0), n = x.shape(1), d = x.shape(2);
+  for (py::ssize_t b = 0; b < B; ++b) check_finite(x.data() + b * n * d, counts[b] * d, positions ? "points" : "features");
+  auto idx = empty<int64_t>({B, n, k});
+  auto dist2 = empty<T>({B, n, k});
+  int64_t* I = idx.mutable_data();
+  T* D = dist2.mutable_data();
+  {
+    py::gil_scoped_release release;
+    if (positions) knn_positions<T>(x.data(), B, n, counts.data(), k, I, D);
+    else knn_features<T>(x.data(), B, n, d, counts.data(), k, I, D);
+  }
+  return py::make_tuple(idx, dist2);
+}
+
+py::tuple knn_entry(const py::array& x, int64_t k, const py::object& counts, bool positions) {
+  const char* name = positions ? "points" : "features";
+  const Precision p = precision_of(x, name);
+  check_shape(x, name, {-1, -1, positions ? 3 : -1}, positions ? "(B, n, 3)" : "(B, n, d)");
+  if (k < 1) fail("k: expected >= 1, got " + std::to_string(k));
+  const auto c = counts_or_full(counts, x.shape(0), x.shape(1), "counts");
+  return p == Precision::f32 ? knn_t<float>(x, c, k, positions) : knn_t<double>(x, c, k, positions);
+}
+
+template <class T>
+py::array edges_t(const py::array& x_in, const py::array_t<int64_t, py::array::c_style>& idx,
+                  const std::vector<int64_t>& counts) {
+  const auto x = contiguous<T>(x_in);
+  const py::ssize_t B = x.shape(0), n = x.shape(1), d = x.shape(2), k = idx.shape(2);
+  check_finite(x.data(), B * n * d, "features");
+  const int64_t* I = idx.data();
+  for (py::ssize_t b = 0; b < B; ++b)
+    for (int64_t i = 0; i < counts[b] * k; ++i) {
+      const int64_t j = I[b * n * k + i];
+      if (j < 0 || j >= counts[b])
+        fail("idx[" + std::to_string(b) + "] holds " + std::to_string(j) + ": expected a neighbour index in [0, " +
+             std::to_string(counts[b]) + ") for every valid row");
+    }
+  auto out = empty<T>({B, n, k, 2 * d});
+  T* o = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    edge_features<T>(x.data(), B, n, d, counts.data(), I, k, o);
+  }
+  return out;
+}
+
+}  // namespace
+
+void bind_knn(py::module_& m) {
+  const char* rule =
+      "\n\nNeighbour rule: the k nearest valid points of the same frame, the point itself included "
+      "(rank 0, distance 0), sorted by (distance, index). When k exceeds the frame's m valid points, "
+      "slots m..k-1 repeat the farthest neighbour (sorted order and max-aggregation unchanged). "
+      "Padding rows (i >= counts[b]) get index -1 and distance inf.";
+  m.def(
+      "knn_positions",
+      [](const py::array& points, int64_t k, const py::object& counts) { return knn_entry(points, k, counts, true); },
+      py::arg("points"), py::arg("k"), py::arg("counts") = py::none(),
+      (std::string("k nearest neighbours in 3D per frame (nanoflann k-d tree).\n\n"
+                   "Args:\n    points: (B, n, 3) float32/float64 metres, padded frames.\n"
+                   "    k: neighbours per point (>= 1).\n    counts: (B,) valid points per frame, or None.\n\n"
+                   "Returns:\n    (idx, dist2): (B, n, k) int64 indices within the frame and (B, n, k) squared distances (m^2).") +
+       rule).c_str());
+  m.def(
+      "knn_features",
+      [](const py::array& features, int64_t k, const py::object& counts) { return knn_entry(features, k, counts, false); },
+      py::arg("features"), py::arg("k"), py::arg("counts") = py::none(),
+      (std::string("k nearest neighbours in feature space per frame (brute force, exact differences).\n\n"
+                   "Args:\n    features: (B, n, d) float32/float64, padded frames.\n    k: neighbours per point (>= 1).\n"
+                   "    counts: (B,) valid points per frame, or None.\n\n"
+                   "Returns:\n    (idx, dist2): (B, n, k) int64 indices within the frame and (B, n, k) squared distances.") +
+       rule).c_str());
+  m.def(
+      "edge_features",
+      [](const py::array& features, const py::array& idx_in, const py::object& counts) -> py::array {
+        const Precision p = precision_of(features, "features");
+        check_shape(features, "features", {-1, -1, -1}, "(B, n, d)");
+        const auto idx = int64_array(idx_in, "idx");
+        check_shape(idx, "idx", {features.shape(0), features.shape(1), -1}, "(B, n, k) matching features");
+        const auto c = counts_or_full(counts, features.shape(0), features.shape(1), "counts");
+        return p == Precision::f32 ? edges_t<float>(features, idx, c) : edges_t<double>(features, idx, c);
+      },
+      py::arg("features"), py::arg("idx"), py::arg("counts") = py::none(),
+      "EdgeConv local aggregation inputs [x_i, x_j - x_i] (DGCNN Eq. 7, RoMo Sec. 3.1).\n\n"
+      "Args:\n    features: (B, n, d) float32/float64.\n    idx: (B, n, k) neighbour indices within the frame "
+      "(from knn_features or knn_positions).\n    counts: (B,) valid points per frame, or None.\n\n"
+      "Returns:\n    (B, n, k, 2d) edge features, same dtype; zero for padding rows.");
+}
+
+}  // namespace romo::bind

@@ -1,0 +1,222 @@
+#include <algorithm>
+#include <limits>
+
+#include "arrays.h"
+#include "tracklets.h"
+
+namespace romo::bind {
+namespace {
+
+// Positions and features cross as float32 (the native precision of a take);
+// float64 input is converted once here.
+py::array_t<float, py::array::c_style> as_float32(const py::array& a, const char* name) {
+  precision_of(a, name);
+  return py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(a);
+}
+
+struct Take {
+  py::array_t<float, py::array::c_style> points;
+  py::array_t<int64_t, py::array::c_style> offsets;
+  int64_t P = 0, T = 0;
+};
+
+Take check_take(const py::array& points_in, const py::array& offsets_in) {
+  Take t;
+  check_shape(points_in, "points", {-1, 3}, "(P, 3)");
+  t.points = as_float32(points_in, "points");
+  t.offsets = int64_array(offsets_in, "offsets");
+  check_shape(t.offsets, "offsets", {-1}, "(T + 1,)");
+  t.P = points_in.shape(0);
+  t.T = t.offsets.shape(0) - 1;
+  if (t.T < 0) fail("offsets: expected at least one entry (offsets[0] = 0), got an empty array");
+  const int64_t* o = t.offsets.data();
+  if (o[0] != 0) fail("offsets[0] = " + std::to_string(o[0]) + ": expected 0");
+  for (int64_t i = 0; i < t.T; ++i)
+    if (o[i + 1] < o[i]) fail("offsets: expected non-decreasing values, but offsets[" + std::to_string(i + 1) + "] < offsets[" + std::to_string(i) + "]");
+  if (o[t.T] != t.P)
+    fail("offsets[-1] = " + std::to_string(o[t.T]) + ": expected the number of points P = " + std::to_string(t.P));
+  if (t.P >= std::numeric_limits<int32_t>::max()) fail("points: at most 2^31 - 2 points per call");
+  const float* p = t.points.data();
+  for (int64_t i = 0; i < 3 * t.P; ++i)
+    if (std::isinf(p[i])) fail("points: contains inf (NaN rows are allowed and ignored)");
+  return t;
+}
+
+TrackletParams check_params(int64_t window, double th_pos, double th_fet, double lam) {
+  if (window < 0) fail("window: expected >= 0 frames, got " + std::to_string(window));
+  if (!(th_pos > 0) || !std::isfinite(th_pos)) fail("th_pos: expected a finite distance > 0 (metres), got " + std::to_string(th_pos));
+  if (!(th_fet >= 0)) fail("th_fet: expected >= 0 (1 - cos lies in [0, 2]), got " + std::to_string(th_fet));
+  if (!(lam >= 0) || !std::isfinite(lam)) fail("lam: expected a finite value >= 0, got " + std::to_string(lam));
+  return TrackletParams{window, float(th_pos), float(std::min(th_fet, 4.0)), float(lam)};
+}
+
+struct Features {
+  py::array_t<float, py::array::c_style> f;
+  int64_t d = 0;
+  const float* ptr() const { return d ? f.data() : nullptr; }
+};
+
+Features check_features(const py::object& features, const Take& t) {
+  Features out;
+  if (features.is_none()) return out;
+  const py::array a = py::array::ensure(features);
+  if (!a) fail("features: expected a (P, d) float array or None");
+  check_shape(a, "features", {t.P, -1}, "(P, d) with P matching points");
+  out.f = as_float32(a, "features");
+  out.d = a.shape(1);
+  if (out.d == 0) fail("features: expected d >= 1 (or None for positions only)");
+  const float* p = t.points.data();
+  for (int64_t i = 0; i < t.P; ++i) {
+    if (std::isnan(p[3 * i]) || std::isnan(p[3 * i + 1]) || std::isnan(p[3 * i + 2])) continue;
+    for (int64_t c = 0; c < out.d; ++c)
+      if (!std::isfinite(out.f.data()[i * out.d + c]))
+        fail("features[" + std::to_string(i) + "] is not finite for a valid point");
+  }
+  return out;
+}
+
+}  // namespace
+
+void bind_tracklets(py::module_& m) {
+  m.def(
+      "tracklet_edges",
+      [](const py::array& points, const py::array& offsets, const py::object& features, int64_t window,
+         double th_pos, double th_fet, double lam) {
+        const Take t = check_take(points, offsets);
+        const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
+        const Features f = check_features(features, t);
+        TrackletGraph g;
+        {
+          py::gil_scoped_release release;
+          g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm);
+        }
+        const py::ssize_t E = static_cast<py::ssize_t>(g.nbr.size());
+        auto later = empty<int64_t>({E});
+        auto earlier = empty<int64_t>({E});
+        auto weight = empty<float>({E});
+        for (int64_t p = 0; p < t.P; ++p)
+          for (int64_t e = g.row_ptr[p]; e < g.row_ptr[p + 1]; ++e) {
+            later.mutable_data()[e] = p;
+            earlier.mutable_data()[e] = g.nbr[e];
+            weight.mutable_data()[e] = g.weight[e];
+          }
+        return py::make_tuple(later, earlier, weight);
+      },
+      py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
+      py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1,
+      R"doc(Candidate tracklet edges (RoMo Sec. 3.2, Eq. 2).
+
+Points m in frame i and n in frame j are joined when 0 < |i - j| <= window,
+||p_m - p_n|| <= th_pos and w_fet = 1 - cos(f_m, f_n) <= th_fet, with weight
+w = ||p_m - p_n|| + lam * w_fet (w = ||p_m - p_n|| without features).
+
+Args:
+    points: (P, 3) float32 metres, all frames flat; rows with NaN are ignored.
+    offsets: (T + 1,) int, frame t holds points[offsets[t]:offsets[t+1]].
+    features: (P, d) float, or None for positions only.
+    window: W in frames; th_pos in metres; th_fet in [0, 2]; lam in metres.
+
+Returns:
+    (later, earlier, weight): (E,) int64 point indices (later > earlier, in
+    an earlier frame) and (E,) float32 weights, sorted by (later, earlier).)doc");
+  m.def(
+      "build_tracklets",
+      [](const py::array& points, const py::array& offsets, const py::object& features, int64_t window,
+         double th_pos, double th_fet, double lam) -> py::array {
+        const Take t = check_take(points, offsets);
+        const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
+        const Features f = check_features(features, t);
+        std::vector<int64_t> ids;
+        {
+          py::gil_scoped_release release;
+          const TrackletGraph g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm);
+          ids = cluster_tracklets(g, t.points.data(), t.offsets.data(), t.T, prm.window);
+        }
+        auto out = empty<int64_t>({t.P});
+        std::copy(ids.begin(), ids.end(), out.mutable_data());
+        return out;
+      },
+      py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
+      py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1,
+      R"doc(Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
+
+Edges as in tracklet_edges are taken in ascending weight (ties: by later,
+then earlier point); an edge merges its two tracklets when the union holds at
+most one point per frame and every pair of its points whose frames lie within
+the window is itself an edge (pairs farther apart have no edge to check).
+
+Args: as tracklet_edges.
+
+Returns:
+    (P,) int64 tracklet id per point, numbered 0.. in order of first point;
+    -1 for NaN rows.)doc");
+  m.def(
+      "tracklet_labels",
+      [](const py::array& ids_in, const py::array& offsets, const py::array& conf_in, double q) {
+        const auto ids = int64_array(ids_in, "ids");
+        check_shape(ids, "ids", {-1}, "(P,)");
+        const py::ssize_t P = ids.shape(0);
+        check_shape(conf_in, "confidences", {P, -1}, "(P, L + 1) with P matching ids");
+        const auto conf = as_float32(conf_in, "confidences");
+        const py::ssize_t L1 = conf.shape(1);
+        if (L1 < 1) fail("confidences: expected L + 1 >= 1 columns (the last is the dustbin)");
+        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+        const auto off = int64_array(offsets, "offsets");
+        check_shape(off, "offsets", {-1}, "(T + 1,)");
+        const int64_t T = off.shape(0) - 1;
+        if (T < 0 || off.data()[0] != 0 || off.data()[T] != P)
+          fail("offsets: expected (T + 1,) with offsets[0] = 0 and offsets[-1] = P = " + std::to_string(P));
+        const float* c = conf.data();
+        const int64_t* id = ids.data();
+        for (py::ssize_t i = 0; i < P * L1; ++i)
+          if (!(c[i] >= 0) || !std::isfinite(c[i])) fail("confidences: expected finite values >= 0 (probabilities)");
+        int64_t n_tr = 0;
+        for (py::ssize_t p = 0; p < P; ++p) {
+          if (id[p] < -1) fail("ids: expected -1 (no tracklet) or a tracklet id >= 0, got " + std::to_string(id[p]));
+          n_tr = std::max(n_tr, id[p] + 1);
+        }
+        // A tracklet holds at most one point per frame (as build_tracklets makes them).
+        std::vector<int64_t> seen_in_frame(n_tr, -1);
+        for (int64_t t = 0; t < T; ++t) {
+          if (off.data()[t + 1] < off.data()[t]) fail("offsets: expected non-decreasing values");
+          for (int64_t p = off.data()[t]; p < off.data()[t + 1]; ++p) {
+            if (id[p] < 0) continue;
+            if (seen_in_frame[id[p]] == t)
+              fail("ids: tracklet " + std::to_string(id[p]) + " holds two points of frame " + std::to_string(t));
+            seen_in_frame[id[p]] = t;
+          }
+        }
+        auto point_labels = empty<int32_t>({P});
+        std::vector<int32_t> per_tracklet;
+        int32_t* out = point_labels.mutable_data();
+        {
+          py::gil_scoped_release release;
+          tracklet_labels(id, P, off.data(), T, c, L1, q, out, per_tracklet);
+        }
+        auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
+        std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
+        return py::make_tuple(point_labels, tl);
+      },
+      py::arg("ids"), py::arg("offsets"), py::arg("confidences"), py::arg("q") = 1.0,
+      R"doc(Tracklet labels from L-q pooled confidences (RoMo Sec. 3.2, Eq. 3).
+
+score_l = (sum_m c_ml^q)^(1/q) over the tracklet's members for q > 0 (q = 1:
+sum), or for q = 0 the number of members whose arg-max (dustbin included) is l
+(voting). Conflicts: tracklets are visited in descending order of their best
+real-label score (ties by id); each takes its highest-scoring real label that
+scores above its own dustbin score and is still free in every frame it spans,
+so no two points of one frame share a real label; with none left it is a
+ghost (-1).
+
+Args:
+    ids: (P,) int tracklet id per point (-1: none), from build_tracklets.
+    offsets: (T + 1,) frame offsets as in build_tracklets.
+    confidences: (P, L + 1) float, per point probabilities over L labels, last column the dustbin
+        (the rows of exp(sinkhorn_log(...))).
+    q: the norm's order, q >= 0.
+
+Returns:
+    (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts.)doc");
+}
+
+}  // namespace romo::bind

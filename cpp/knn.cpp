@@ -1,0 +1,148 @@
+#include "knn.h"
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <limits>
+#include <nanoflann.hpp>
+#include <numeric>
+#include <vector>
+
+namespace romo {
+namespace {
+
+#if NANOFLANN_VERSION >= 0x150
+using SearchParams = nanoflann::SearchParameters;
+#else
+using SearchParams = nanoflann::SearchParams;
+#endif
+
+// nanoflann view of one frame's (m, 3) points.
+template <class T>
+struct FrameCloud {
+  const T* pts;
+  size_t m;
+  size_t kdtree_get_point_count() const { return m; }
+  T kdtree_get_pt(size_t i, size_t dim) const { return pts[3 * i + dim]; }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const { return false; }
+};
+
+template <class T>
+using FrameTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<T, FrameCloud<T>>,
+                                                      FrameCloud<T>, 3, uint32_t>;
+
+// Writes one row of the neighbour rule from candidates already holding the
+// min(k, m) nearest as (dist2, index), in any order.
+template <class T>
+void write_row(std::vector<std::pair<T, int64_t>>& cand, int64_t k, int64_t* idx, T* dist2) {
+  std::sort(cand.begin(), cand.end());
+  const int64_t found = static_cast<int64_t>(cand.size());
+  for (int64_t s = 0; s < k; ++s) {
+    const auto& c = cand[std::min(s, found - 1)];
+    idx[s] = c.second;
+    dist2[s] = c.first;
+  }
+}
+
+template <class T>
+void fill_padding(int64_t rows, int64_t k, int64_t* idx, T* dist2) {
+  std::fill(idx, idx + rows * k, int64_t(-1));
+  std::fill(dist2, dist2 + rows * k, std::numeric_limits<T>::infinity());
+}
+
+}  // namespace
+
+template <class T>
+void knn_positions(const T* points, int64_t B, int64_t n, const int64_t* counts, int64_t k,
+                   int64_t* idx, T* dist2) {
+#pragma omp parallel for schedule(dynamic, 16)
+  for (int64_t b = 0; b < B; ++b) {
+    const int64_t m = counts[b];
+    int64_t* idx_b = idx + b * n * k;
+    T* d_b = dist2 + b * n * k;
+    fill_padding(n - m, k, idx_b + m * k, d_b + m * k);
+    if (m == 0) continue;
+    FrameCloud<T> cloud{points + b * n * 3, static_cast<size_t>(m)};
+    FrameTree<T> tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+    tree.buildIndex();
+    const size_t kk = static_cast<size_t>(std::min(k, m));
+    std::vector<uint32_t> found_idx(kk);
+    std::vector<T> found_d(kk);
+    std::vector<std::pair<T, int64_t>> cand;
+    for (int64_t i = 0; i < m; ++i) {
+      nanoflann::KNNResultSet<T, uint32_t> rs(kk);
+      rs.init(found_idx.data(), found_d.data());
+      tree.findNeighbors(rs, cloud.pts + 3 * i, SearchParams());
+      cand.clear();
+      for (size_t s = 0; s < rs.size(); ++s) cand.emplace_back(found_d[s], int64_t(found_idx[s]));
+      write_row(cand, k, idx_b + i * k, d_b + i * k);
+    }
+  }
+}
+
+template <class T>
+void knn_features(const T* features, int64_t B, int64_t n, int64_t d, const int64_t* counts,
+                  int64_t k, int64_t* idx, T* dist2) {
+  using Mat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+#pragma omp parallel for schedule(dynamic, 16)
+  for (int64_t b = 0; b < B; ++b) {
+    const int64_t m = counts[b];
+    int64_t* idx_b = idx + b * n * k;
+    T* d_b = dist2 + b * n * k;
+    fill_padding(n - m, k, idx_b + m * k, d_b + m * k);
+    if (m == 0) continue;
+    Eigen::Map<const Mat> X(features + b * n * d, m, d);
+    // Direct differences (not |x|^2 + |y|^2 - 2xy): exact zeros for
+    // duplicates and no cancellation, at the same cost for n ~ 100.
+    Mat D(m, m);
+    for (int64_t i = 0; i < m; ++i) {
+      D(i, i) = 0;
+      for (int64_t j = i + 1; j < m; ++j) D(i, j) = D(j, i) = (X.row(i) - X.row(j)).squaredNorm();
+    }
+    const int64_t kk = std::min(k, m);
+    std::vector<int64_t> order(m);
+    std::vector<std::pair<T, int64_t>> cand(kk);
+    for (int64_t i = 0; i < m; ++i) {
+      std::iota(order.begin(), order.end(), int64_t(0));
+      const T* row = D.data() + i * m;
+      std::partial_sort(order.begin(), order.begin() + kk, order.end(), [row](int64_t a, int64_t c) {
+        return row[a] < row[c] || (row[a] == row[c] && a < c);
+      });
+      for (int64_t s = 0; s < kk; ++s) cand[s] = {row[order[s]], order[s]};
+      write_row(cand, k, idx_b + i * k, d_b + i * k);
+    }
+  }
+}
+
+template <class T>
+void edge_features(const T* features, int64_t B, int64_t n, int64_t d, const int64_t* counts,
+                   const int64_t* idx, int64_t k, T* out) {
+  using RowV = Eigen::Matrix<T, 1, Eigen::Dynamic>;
+#pragma omp parallel for schedule(dynamic, 16)
+  for (int64_t b = 0; b < B; ++b) {
+    const int64_t m = counts[b];
+    const T* X = features + b * n * d;
+    T* o_b = out + b * n * k * 2 * d;
+    std::fill(o_b + m * k * 2 * d, o_b + n * k * 2 * d, T(0));
+    for (int64_t i = 0; i < m; ++i) {
+      Eigen::Map<const RowV> xi(X + i * d, d);
+      for (int64_t s = 0; s < k; ++s) {
+        const int64_t j = idx[(b * n + i) * k + s];
+        T* o = o_b + (i * k + s) * 2 * d;
+        Eigen::Map<RowV>(o, d) = xi;
+        Eigen::Map<RowV>(o + d, d) = Eigen::Map<const RowV>(X + j * d, d) - xi;
+      }
+    }
+  }
+}
+
+#define ROMO_KNN_INSTANTIATE(T)                                                                   \
+  template void knn_positions<T>(const T*, int64_t, int64_t, const int64_t*, int64_t, int64_t*, T*); \
+  template void knn_features<T>(const T*, int64_t, int64_t, int64_t, const int64_t*, int64_t,       \
+                                int64_t*, T*);                                                     \
+  template void edge_features<T>(const T*, int64_t, int64_t, int64_t, const int64_t*,              \
+                                 const int64_t*, int64_t, T*);
+ROMO_KNN_INSTANTIATE(float)
+ROMO_KNN_INSTANTIATE(double)
+
+}  // namespace romo

@@ -1,0 +1,30 @@
+// k-nearest neighbours per frame and EdgeConv local aggregation features
+// (RoMo Sec. 3.1; DGCNN, Wang et al. 2019, Eq. 7 with h(x_i, x_j - x_i)).
+#pragma once
+#include <cstdint>
+
+namespace romo {
+
+// Neighbour rule, shared by both searches. In a frame with m valid points the
+// neighbours of point i are the k nearest valid points of that frame, the
+// point itself included (distance 0, rank 0), sorted by (distance, index).
+// When k > m the last m..k-1 slots repeat the farthest neighbour, so sorted
+// order and max-aggregation over the k slots are both unchanged. Padding rows
+// (i >= m) get index -1 and distance +inf.
+//
+// points (B, n, 3), features (B, n, d); idx (B, n, k) local indices into the
+// frame; dist2 (B, n, k) squared Euclidean distances.
+template <class T>
+void knn_positions(const T* points, int64_t B, int64_t n, const int64_t* counts, int64_t k,
+                   int64_t* idx, T* dist2);
+
+template <class T>
+void knn_features(const T* features, int64_t B, int64_t n, int64_t d, const int64_t* counts,
+                  int64_t k, int64_t* idx, T* dist2);
+
+// out (B, n, k, 2d): [x_i, x_j - x_i] for j = idx[b, i, s]; zero for padding rows.
+template <class T>
+void edge_features(const T* features, int64_t B, int64_t n, int64_t d, const int64_t* counts,
+                   const int64_t* idx, int64_t k, T* out);
+
+}  // namespace romo

@@ -1,0 +1,336 @@
+#include "tracklets.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <nanoflann.hpp>
+#include <numeric>
+
+namespace romo {
+namespace {
+
+#if NANOFLANN_VERSION >= 0x150
+using SearchParams = nanoflann::SearchParameters;
+#else
+using SearchParams = nanoflann::SearchParams;
+#endif
+
+// The valid points of one frame, compacted for nanoflann.
+struct FramePoints {
+  std::vector<float> xyz;     // (m, 3)
+  std::vector<int32_t> global;  // (m,) index into the take's points
+  size_t kdtree_get_point_count() const { return global.size(); }
+  float kdtree_get_pt(size_t i, size_t dim) const { return xyz[3 * i + dim]; }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const { return false; }
+};
+using FrameTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, FramePoints>,
+                                                      FramePoints, 3, uint32_t>;
+
+// Result set for nanoflann's findNeighbors that keeps every point within a
+// squared radius (works with the 1.4 and 1.5+ interfaces alike).
+struct RadiusCollector {
+  float radius2;
+  std::vector<std::pair<uint32_t, float>>* hits;
+  size_t size() const { return hits->size(); }
+  bool empty() const { return hits->empty(); }
+  bool full() const { return true; }
+  bool addPoint(float dist2, uint32_t index) {
+    if (dist2 <= radius2) hits->emplace_back(index, dist2);
+    return true;
+  }
+  float worstDist() const { return radius2; }
+  void sort() {}
+};
+
+bool is_valid(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]); }
+
+// Stable LSD radix sort of non-negative floats: returns the permutation.
+std::vector<uint32_t> argsort_nonnegative(const std::vector<float>& w) {
+  const size_t E = w.size();
+  std::vector<uint32_t> keys(E), order(E), keys2(E), order2(E);
+  for (size_t e = 0; e < E; ++e) {
+    std::memcpy(&keys[e], &w[e], 4);  // non-negative IEEE floats sort as integers
+    order[e] = static_cast<uint32_t>(e);
+  }
+  for (int shift = 0; shift < 32; shift += 16) {
+    std::vector<size_t> count(65537, 0);
+    for (size_t e = 0; e < E; ++e) ++count[((keys[e] >> shift) & 0xFFFF) + 1];
+    for (size_t b = 1; b <= 65536; ++b) count[b] += count[b - 1];
+    for (size_t e = 0; e < E; ++e) {
+      const size_t dst = count[(keys[e] >> shift) & 0xFFFF]++;
+      keys2[dst] = keys[e];
+      order2[dst] = order[e];
+    }
+    keys.swap(keys2);
+    order.swap(order2);
+  }
+  return order;
+}
+
+// A tracklet with two or more points: the point it holds in each frame of
+// [lo, lo + slot.size()), -1 where none. Tracklets span at most W times their
+// size, so these arrays stay small.
+struct Span {
+  int64_t lo = 0;
+  std::vector<int32_t> slot;
+  int64_t hi() const { return lo + static_cast<int64_t>(slot.size()) - 1; }
+  int32_t at(int64_t f) const { return (f < lo || f > hi()) ? -1 : slot[f - lo]; }
+  void cover(int64_t a, int64_t b) {  // grow geometrically so appends are amortised O(1)
+    if (slot.empty()) { lo = a; slot.assign(b - a + 1, -1); return; }
+    if (a >= lo && b <= hi()) return;
+    const int64_t len = static_cast<int64_t>(slot.size());
+    int64_t new_lo = std::min(lo, a), new_hi = std::max(hi(), b);
+    if (new_lo < lo) new_lo = std::min(new_lo, lo - len);
+    if (new_hi > hi()) new_hi = std::max(new_hi, hi() + len);
+    std::vector<int32_t> s(new_hi - new_lo + 1, -1);
+    std::copy(slot.begin(), slot.end(), s.begin() + (lo - new_lo));
+    slot.swap(s);
+    lo = new_lo;
+  }
+};
+
+}  // namespace
+
+TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_t T,
+                             const float* features, int64_t d, const TrackletParams& prm) {
+  const int64_t P = offsets[T];
+  std::vector<FramePoints> frames(T);
+  std::vector<std::unique_ptr<FrameTree>> trees(T);
+#pragma omp parallel for schedule(dynamic, 64)
+  for (int64_t t = 0; t < T; ++t) {
+    FramePoints& fp = frames[t];
+    for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) {
+      if (!is_valid(points + 3 * p)) continue;
+      fp.xyz.insert(fp.xyz.end(), points + 3 * p, points + 3 * p + 3);
+      fp.global.push_back(static_cast<int32_t>(p));
+    }
+    if (!fp.global.empty()) {
+      trees[t] = std::make_unique<FrameTree>(3, fp, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+      trees[t]->buildIndex();
+    }
+  }
+  // Unit features, so that cos is one dot product (zero features: cos = 0).
+  std::vector<float> unit;
+  if (features) {
+    unit.assign(features, features + P * d);
+#pragma omp parallel for schedule(static)
+    for (int64_t p = 0; p < P; ++p) {
+      float* f = unit.data() + p * d;
+      double s = 0;
+      for (int64_t c = 0; c < d; ++c) s += double(f[c]) * f[c];
+      const float inv = s > 0 ? float(1.0 / std::sqrt(s)) : 0.f;
+      for (int64_t c = 0; c < d; ++c) f[c] *= inv;
+    }
+  }
+  std::vector<std::vector<int32_t>> nbr_f(T);
+  std::vector<std::vector<float>> w_f(T);
+  std::vector<std::vector<int64_t>> cnt_f(T);
+  const float r2 = prm.th_pos * prm.th_pos;
+#pragma omp parallel for schedule(dynamic, 64)
+  for (int64_t t = 0; t < T; ++t) {
+    std::vector<std::pair<uint32_t, float>> hits;
+    std::vector<std::pair<int32_t, float>> row;
+    auto& cnt = cnt_f[t];
+    cnt.assign(offsets[t + 1] - offsets[t], 0);
+    for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) {
+      if (!is_valid(points + 3 * p)) continue;
+      row.clear();
+      for (int64_t s = std::max<int64_t>(0, t - prm.window); s < t; ++s) {
+        if (!trees[s]) continue;
+        hits.clear();
+        RadiusCollector rc{r2, &hits};
+        trees[s]->findNeighbors(rc, points + 3 * p, SearchParams());
+        for (const auto& h : hits) {
+          const int32_t q = frames[s].global[h.first];
+          float w_fet = 0.f;
+          if (features) {
+            const float* a = unit.data() + p * d;
+            const float* b = unit.data() + int64_t(q) * d;
+            float dot = 0.f;
+            for (int64_t c = 0; c < d; ++c) dot += a[c] * b[c];
+            w_fet = std::max(0.f, 1.f - dot);
+            if (w_fet > prm.th_fet) continue;
+          }
+          row.emplace_back(q, std::sqrt(h.second) + prm.lambda * w_fet);
+        }
+      }
+      std::sort(row.begin(), row.end());
+      cnt[p - offsets[t]] = static_cast<int64_t>(row.size());
+      for (const auto& e : row) {
+        nbr_f[t].push_back(e.first);
+        w_f[t].push_back(e.second);
+      }
+    }
+  }
+  TrackletGraph g;
+  g.row_ptr.assign(P + 1, 0);
+  for (int64_t t = 0; t < T; ++t)
+    for (size_t i = 0; i < cnt_f[t].size(); ++i) g.row_ptr[offsets[t] + i + 1] = cnt_f[t][i];
+  for (int64_t p = 0; p < P; ++p) g.row_ptr[p + 1] += g.row_ptr[p];
+  g.nbr.resize(g.row_ptr[P]);
+  g.weight.resize(g.row_ptr[P]);
+#pragma omp parallel for schedule(dynamic, 64)
+  for (int64_t t = 0; t < T; ++t) {
+    std::copy(nbr_f[t].begin(), nbr_f[t].end(), g.nbr.begin() + g.row_ptr[offsets[t]]);
+    std::copy(w_f[t].begin(), w_f[t].end(), g.weight.begin() + g.row_ptr[offsets[t]]);
+  }
+  return g;
+}
+
+std::vector<int64_t> cluster_tracklets(const TrackletGraph& g, const float* points,
+                                       const int64_t* offsets, int64_t T, int64_t window) {
+  const int64_t P = offsets[T];
+  std::vector<int32_t> frame_of(P);
+  for (int64_t t = 0; t < T; ++t)
+    for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
+
+  // Edge list in ascending weight; the stable sort keeps (later, earlier) order for ties.
+  std::vector<int32_t> src(g.nbr.size());
+  for (int64_t p = 0; p < P; ++p)
+    for (int64_t e = g.row_ptr[p]; e < g.row_ptr[p + 1]; ++e) src[e] = static_cast<int32_t>(p);
+  const std::vector<uint32_t> order = argsort_nonnegative(g.weight);
+
+  auto adjacent = [&](int32_t x, int32_t y) {
+    const int32_t a = std::max(x, y), b = std::min(x, y);
+    return std::binary_search(g.nbr.begin() + g.row_ptr[a], g.nbr.begin() + g.row_ptr[a + 1], b);
+  };
+
+  // Each tracklet is named by one of its points; members form a linked list.
+  std::vector<int32_t> owner(P), next(P, -1), tail(P), size(P, 1), span_of(P, -1);
+  std::iota(owner.begin(), owner.end(), 0);
+  std::iota(tail.begin(), tail.end(), 0);
+  std::vector<Span> spans;
+  std::vector<int32_t> free_spans;
+  auto point_at = [&](int32_t c, int64_t f) -> int32_t {
+    if (span_of[c] < 0) return frame_of[c] == f ? c : -1;  // singleton: c is its point
+    return spans[span_of[c]].at(f);
+  };
+  auto frame_range = [&](int32_t c) -> std::pair<int64_t, int64_t> {
+    if (span_of[c] < 0) return {frame_of[c], frame_of[c]};
+    const Span& s = spans[span_of[c]];
+    return {s.lo, s.hi()};
+  };
+  auto can_merge = [&](int32_t small, int32_t large) {
+    const auto [llo, lhi] = frame_range(large);
+    for (int32_t x = small; x >= 0; x = next[x]) {
+      const int64_t f = frame_of[x];
+      if (point_at(large, f) >= 0) return false;
+      for (int64_t h = std::max(f - window, llo); h <= std::min(f + window, lhi); ++h) {
+        const int32_t y = point_at(large, h);
+        if (y >= 0 && !adjacent(x, y)) return false;
+      }
+    }
+    return true;
+  };
+
+  for (const uint32_t e : order) {
+    int32_t a = owner[src[e]], b = owner[g.nbr[e]];
+    if (a == b) continue;
+    if (size[a] < size[b]) std::swap(a, b);  // b is the smaller: walk it
+    if (!can_merge(b, a)) continue;
+    if (span_of[a] < 0) {
+      if (free_spans.empty()) { spans.emplace_back(); free_spans.push_back(int32_t(spans.size() - 1)); }
+      span_of[a] = free_spans.back();
+      free_spans.pop_back();
+      Span& s = spans[span_of[a]];
+      s.slot.clear();
+      s.cover(frame_of[a], frame_of[a]);
+      s.slot[0] = a;
+    }
+    const auto [blo, bhi] = frame_range(b);
+    Span& s = spans[span_of[a]];
+    s.cover(blo, bhi);
+    for (int32_t x = b; x >= 0; x = next[x]) {
+      owner[x] = a;
+      s.slot[frame_of[x] - s.lo] = x;
+    }
+    next[tail[a]] = b;
+    tail[a] = tail[b];
+    size[a] += size[b];
+    if (span_of[b] >= 0) {
+      std::vector<int32_t>().swap(spans[span_of[b]].slot);
+      free_spans.push_back(span_of[b]);
+      span_of[b] = -1;
+    }
+  }
+
+  std::vector<int64_t> ids(P, -1), id_of_owner(P, -1);
+  int64_t n_ids = 0;
+  for (int64_t p = 0; p < P; ++p) {
+    if (!is_valid(points + 3 * p)) continue;
+    int64_t& id = id_of_owner[owner[p]];
+    if (id < 0) id = n_ids++;
+    ids[p] = id;
+  }
+  return ids;
+}
+
+void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
+                     const float* conf, int64_t L1, double q, int32_t* point_labels,
+                     std::vector<int32_t>& labels_per_tracklet) {
+  const int64_t L = L1 - 1;  // real labels; column L is the dustbin
+  int64_t n_tr = 0;
+  for (int64_t p = 0; p < P; ++p) n_tr = std::max(n_tr, ids[p] + 1);
+  // Members grouped by tracklet (counting sort keeps them in frame order).
+  std::vector<int64_t> start(n_tr + 1, 0), members(P);
+  for (int64_t p = 0; p < P; ++p)
+    if (ids[p] >= 0) ++start[ids[p] + 1];
+  for (int64_t t = 0; t < n_tr; ++t) start[t + 1] += start[t];
+  {
+    std::vector<int64_t> fill(start.begin(), start.end() - 1);
+    for (int64_t p = 0; p < P; ++p)
+      if (ids[p] >= 0) members[fill[ids[p]]++] = p;
+  }
+  std::vector<int32_t> frame_of(P);
+  for (int64_t t = 0; t < T; ++t)
+    for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
+
+  // Scores: (n_tr, L + 1). Powers and sums in double; the 1/q root is kept
+  // because tracklets are ordered across each other by these values.
+  std::vector<float> score(n_tr * L1, 0.f);
+#pragma omp parallel for schedule(dynamic, 64)
+  for (int64_t t = 0; t < n_tr; ++t) {
+    std::vector<double> acc(L1, 0.0);
+    for (int64_t i = start[t]; i < start[t + 1]; ++i) {
+      const float* c = conf + members[i] * L1;
+      if (q == 0.0) {
+        acc[std::max_element(c, c + L1) - c] += 1.0;
+      } else {
+        for (int64_t l = 0; l < L1; ++l) acc[l] += q == 1.0 ? c[l] : std::pow(double(c[l]), q);
+      }
+    }
+    for (int64_t l = 0; l < L1; ++l)
+      score[t * L1 + l] = float(q == 0.0 || q == 1.0 ? acc[l] : std::pow(acc[l], 1.0 / q));
+  }
+  std::vector<float> best(n_tr);
+  for (int64_t t = 0; t < n_tr; ++t)
+    best[t] = L > 0 ? *std::max_element(&score[t * L1], &score[t * L1] + L) : 0.f;
+  std::vector<int64_t> visit(n_tr);
+  std::iota(visit.begin(), visit.end(), int64_t(0));
+  std::stable_sort(visit.begin(), visit.end(), [&](int64_t a, int64_t b) { return best[a] > best[b]; });
+
+  std::vector<uint8_t> taken(static_cast<size_t>(T) * std::max<int64_t>(L, 1), 0);
+  labels_per_tracklet.assign(n_tr, -1);
+  std::vector<int64_t> cand;
+  for (const int64_t t : visit) {
+    const float* s = &score[t * L1];
+    cand.clear();
+    for (int64_t l = 0; l < L; ++l)
+      if (s[l] > s[L] && s[l] > 0.f) cand.push_back(l);
+    std::stable_sort(cand.begin(), cand.end(), [s](int64_t a, int64_t b) { return s[a] > s[b]; });
+    for (const int64_t l : cand) {
+      bool free = true;
+      for (int64_t i = start[t]; i < start[t + 1] && free; ++i)
+        free = !taken[size_t(frame_of[members[i]]) * L + l];
+      if (!free) continue;
+      for (int64_t i = start[t]; i < start[t + 1]; ++i) taken[size_t(frame_of[members[i]]) * L + l] = 1;
+      labels_per_tracklet[t] = static_cast<int32_t>(l);
+      break;
+    }
+  }
+  for (int64_t p = 0; p < P; ++p) point_labels[p] = ids[p] >= 0 ? labels_per_tracklet[ids[p]] : -1;
+}
+
+}  // namespace romo

@@ -1,0 +1,49 @@
+// Tracklets across frames (RoMo Sec. 3.2, Eq. 2 and 3): a K-partite graph over
+// the points of a take, greedy clique clustering in ascending edge weight,
+// and per-tracklet labels from L-q pooled confidences.
+#pragma once
+#include <cstdint>
+#include <vector>
+
+namespace romo {
+
+struct TrackletParams {
+  int64_t window = 8;   // W: edges join frames i, j with 0 < |i - j| <= W
+  float th_pos = 0.05f; // metres: edge only if ||p_m - p_n|| <= th_pos
+  float th_fet = 1.0f;  // edge only if w_fet = 1 - cos(f_m, f_n) <= th_fet
+  float lambda = 0.1f;  // metres per unit of w_fet in the weight w_pos + lambda * w_fet
+};
+
+// Candidate edges in compressed rows over the later point: for point p, its
+// neighbours q < p (in earlier frames of the window), ascending in q.
+struct TrackletGraph {
+  std::vector<int64_t> row_ptr;  // (P + 1,)
+  std::vector<int32_t> nbr;      // (E,)
+  std::vector<float> weight;     // (E,)
+};
+
+// points (P, 3) flat over frames, offsets (T + 1,) with frame t holding points
+// [offsets[t], offsets[t+1]); rows with a NaN coordinate take no part.
+// features (P, d) or nullptr for positions only (then weight = w_pos).
+TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_t T,
+                             const float* features, int64_t d, const TrackletParams& params);
+
+// Greedy clustering: edges in ascending weight (ties by later point, then
+// earlier point); an edge merges its two tracklets when the union has at most
+// one point per frame and every pair of its points whose frames are within
+// the window is joined by an edge. Returns a tracklet id per point, numbered
+// in order of first point, -1 for NaN rows.
+std::vector<int64_t> cluster_tracklets(const TrackletGraph& graph, const float* points,
+                                       const int64_t* offsets, int64_t T, int64_t window);
+
+// Per tracklet, score_l = (sum_m c_ml^q)^(1/q) over its members (q > 0), or
+// the number of members whose arg-max is l (q = 0). confidences (P, L + 1),
+// column L being the dustbin. Tracklets are visited in descending order of
+// their best real-label score; each takes its highest-scoring real label that
+// scores above its dustbin score and is free in every frame the tracklet
+// spans; if there is none it is a ghost (-1). point_labels (P,).
+void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
+                     const float* confidences, int64_t L1, double q, int32_t* point_labels,
+                     std::vector<int32_t>& labels_per_tracklet);
+
+}  // namespace romo

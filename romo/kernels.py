@@ -1,0 +1,84 @@
+"""The compiled kernels, as the rest of romo (and users) call them.
+
+Every function takes and returns numpy arrays and checks its input once at
+the boundary (ValueError naming the argument, the expected and the actual
+shape or dtype). Conventions (metres, frames first, column vectors,
+row-major (..., 3, 3) rotations) are in docs/conventions.md. Float kernels
+accept float32 or float64 and answer in the same precision; the GIL is
+released while they run and they use OpenMP threads over frames.
+
+Batched network tensors are padded: (B, n, ...) plus ``counts`` (B,) of valid
+rows. Ragged takes are flat: (P, 3) points plus ``offsets`` (T + 1,);
+:func:`pad_ragged` turns the second form into the first.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from romo._core import (
+    build_tracklets,
+    edge_features,
+    forward_kinematics,
+    get_num_threads,
+    has_openmp,
+    inverse_kinematics,
+    kabsch,
+    knn_features,
+    knn_positions,
+    set_num_threads,
+    sinkhorn_log,
+    skin_markers,
+    swing_rotation,
+    tracklet_edges,
+    tracklet_labels,
+    twist_rotation,
+    twist_swing,
+)
+
+__all__ = [
+    "build_tracklets",
+    "edge_features",
+    "forward_kinematics",
+    "get_num_threads",
+    "has_openmp",
+    "inverse_kinematics",
+    "kabsch",
+    "knn_features",
+    "knn_positions",
+    "pad_ragged",
+    "set_num_threads",
+    "sinkhorn_log",
+    "skin_markers",
+    "swing_rotation",
+    "tracklet_edges",
+    "tracklet_labels",
+    "twist_rotation",
+    "twist_swing",
+]
+
+
+def pad_ragged(values: np.ndarray, offsets: np.ndarray, fill: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Pads a flat ragged array into frames.
+
+    Args:
+        values: (P, ...) rows of all frames, frame t being ``values[offsets[t]:offsets[t+1]]``.
+        offsets: (T + 1,) non-decreasing ints, ``offsets[0] == 0`` and ``offsets[-1] == P``.
+        fill: value of the padding rows.
+
+    Returns:
+        (padded, counts): (T, n_max, ...) array of values' dtype and (T,) int64 row counts.
+    """
+    values = np.asarray(values)
+    offsets = np.asarray(offsets)
+    if offsets.ndim != 1 or offsets.size < 1 or not np.issubdtype(offsets.dtype, np.integer):
+        raise ValueError(f"offsets: expected a (T + 1,) integer array, got shape {offsets.shape} dtype {offsets.dtype}")
+    counts = np.diff(offsets).astype(np.int64)
+    if offsets[0] != 0 or offsets[-1] != len(values) or (counts < 0).any():
+        raise ValueError(
+            f"offsets: expected non-decreasing values from 0 to P = {len(values)}, got {offsets[0]} .. {offsets[-1]}"
+        )
+    T, n_max = len(counts), int(counts.max(initial=0))
+    padded = np.full((T, n_max) + values.shape[1:], fill, dtype=values.dtype)
+    rows = np.arange(len(values)) - np.repeat(offsets[:-1], counts)
+    padded[np.repeat(np.arange(T), counts), rows] = values
+    return padded, counts

@@ -1,0 +1,1 @@
+"""Torch networks and differentiable operators (import needs torch)."""

@@ -1,0 +1,30 @@
+import os
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20241214)
+
+
+def shared_data_dir() -> pathlib.Path | None:
+    """../shared/data beside the repository, or ROMO_SHARED_DATA."""
+    env = os.environ.get("ROMO_SHARED_DATA")
+    path = pathlib.Path(env) if env else pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data"
+    return path if path.is_dir() else None
+
+
+@pytest.fixture
+def shared_data():
+    path = shared_data_dir()
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail("shared data not found: set ROMO_SHARED_DATA or place it at ../shared/data")
+        pytest.skip("shared data not found (ROMO_SHARED_DATA or ../shared/data)")
+    return path

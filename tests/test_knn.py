@@ -1,0 +1,124 @@
+import numpy as np
+import pytest
+from reference import edge_features_naive, knn_naive
+
+from romo.kernels import edge_features, knn_features, knn_positions, pad_ragged
+
+
+def check_against_naive(idx, dist2, x, k, counts, rtol):
+    ref_idx, ref_d = knn_naive(x, k, counts)
+    np.testing.assert_array_equal(idx == -1, ref_idx == -1)
+    valid = ref_idx >= 0
+    np.testing.assert_allclose(dist2[valid], ref_d[valid], rtol=rtol, atol=1e-6)
+    # Indices agree wherever the reference's distances are not (nearly) tied.
+    padded = np.concatenate([np.full(ref_d.shape[:-1] + (1,), -1e30), np.where(valid, ref_d, 0), np.full(ref_d.shape[:-1] + (1,), 1e30)], -1)
+    gap = np.diff(padded, axis=-1)
+    clear = (np.minimum(gap[..., :-1], gap[..., 1:]) > 1e-4 * (1 + np.where(valid, ref_d, 0))) & valid
+    np.testing.assert_array_equal(idx[clear], ref_idx[clear])
+    # Whatever the ties, each index has the distance reported for it.
+    B, n, _ = x.shape
+    b, i, s = np.nonzero(valid)
+    true_d = ((x[b, i] - x[b, idx[b, i, s]]).astype(np.float64) ** 2).sum(-1)
+    np.testing.assert_allclose(dist2[b, i, s], true_d, rtol=rtol, atol=1e-6)
+
+
+@pytest.mark.parametrize("dtype, rtol", [(np.float32, 1e-5), (np.float64, 1e-12)])
+def test_positions_match_naive(rng, dtype, rtol):
+    x = rng.normal(size=(10, 30, 3)).astype(dtype)
+    counts = rng.integers(0, 31, 10)
+    counts[:3] = [0, 1, 30]
+    idx, d = knn_positions(x, 8, counts)
+    assert idx.dtype == np.int64 and d.dtype == dtype and idx.shape == (10, 30, 8)
+    check_against_naive(idx, d, x, 8, counts, rtol)
+
+
+@pytest.mark.parametrize("dtype, rtol", [(np.float32, 1e-5), (np.float64, 1e-12)])
+def test_features_match_naive(rng, dtype, rtol):
+    x = rng.normal(size=(6, 25, 64)).astype(dtype)
+    counts = np.array([25, 0, 1, 5, 17, 25])
+    idx, d = knn_features(x, 16, counts)
+    check_against_naive(idx, d, x, 16, counts, rtol)
+
+
+def test_rank_zero_is_the_point_itself(rng):
+    x = rng.normal(size=(3, 12, 3)).astype(np.float32)
+    for fn in (knn_positions, knn_features):
+        idx, d = fn(x, 4)
+        np.testing.assert_array_equal(idx[..., 0], np.broadcast_to(np.arange(12), (3, 12)))
+        assert (d[..., 0] == 0).all() and (np.diff(d, axis=-1) >= 0).all()
+
+
+def test_k_larger_than_the_frame_repeats_the_farthest(rng):
+    x = rng.normal(size=(2, 5, 3)).astype(np.float32)
+    for fn in (knn_positions, knn_features):
+        idx, d = fn(x, 9, [3, 5])
+        np.testing.assert_array_equal(idx[0, :3, 3:], np.repeat(idx[0, :3, 2:3], 6, axis=1))
+        np.testing.assert_array_equal(idx[1, :, 5:], np.repeat(idx[1, :, 4:5], 4, axis=1))
+        assert (idx[0, 3:] == -1).all() and np.isinf(d[0, 3:]).all()
+        assert sorted(idx[1, 0, :5]) == list(range(5))
+
+
+def test_duplicated_points(rng):
+    base = rng.normal(size=(1, 6, 3))
+    x = np.concatenate([base, base], axis=1).astype(np.float32)  # each point twice
+    for fn in (knn_positions, knn_features):
+        idx, d = fn(x, 2)
+        assert (d == 0).all()
+        np.testing.assert_array_equal(np.sort(idx[0], axis=1), np.sort(np.c_[np.arange(12), (np.arange(12) + 6) % 12], 1))
+
+
+def test_permutation_equivariance(rng):
+    x = rng.normal(size=(1, 20, 16)).astype(np.float32)
+    perm = rng.permutation(20)
+    inv = np.argsort(perm)
+    for fn in (knn_positions, knn_features):
+        xx = x[..., :3] if fn is knn_positions else x
+        idx, d = fn(xx, 5)
+        idx_p, d_p = fn(xx[:, perm], 5)
+        np.testing.assert_allclose(d_p[0], d[0, perm], rtol=1e-6)
+        np.testing.assert_array_equal(perm[idx_p[0]], idx[0, perm])
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_edge_features_match_naive(rng, dtype):
+    x = rng.normal(size=(4, 10, 7)).astype(dtype)
+    counts = np.array([10, 0, 3, 1])
+    idx, _ = knn_features(x, 4, counts)
+    out = edge_features(x, idx, counts)
+    assert out.shape == (4, 10, 4, 14) and out.dtype == dtype
+    np.testing.assert_array_equal(out, edge_features_naive(x, idx, counts))
+
+
+def test_pad_ragged_round_trip(rng):
+    pts = rng.normal(size=(9, 3)).astype(np.float32)
+    offsets = np.array([0, 4, 4, 9])
+    padded, counts = pad_ragged(pts, offsets)
+    assert padded.shape == (3, 5, 3) and list(counts) == [4, 0, 5]
+    np.testing.assert_array_equal(np.concatenate([padded[t, :c] for t, c in enumerate(counts)]), pts)
+    with pytest.raises(ValueError, match="offsets"):
+        pad_ragged(pts, np.array([0, 4, 8]))
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: knn_positions(np.zeros((2, 4, 2), np.float32), 2), r"points: expected shape \(B, n, 3\)"),
+        (lambda: knn_positions(np.zeros((2, 4, 3), np.int64), 2), "float32 or float64"),
+        (lambda: knn_features(np.zeros((2, 4, 3), np.float32), 0), "k: expected >= 1"),
+        (lambda: knn_features(np.full((1, 4, 3), np.nan, np.float32), 2), "NaN or inf"),
+        (lambda: knn_features(np.zeros((1, 4, 3), np.float32), 2, [5]), r"counts\[0\] = 5"),
+        (lambda: edge_features(np.zeros((1, 4, 3), np.float32), np.full((1, 4, 2), 4)), "neighbour index"),
+        (lambda: edge_features(np.zeros((1, 4, 3), np.float32), np.zeros((1, 3, 2), np.int64)), "idx: expected shape"),
+        (lambda: edge_features(np.zeros((1, 4, 3), np.float32), np.zeros((1, 4, 2))), "integer"),
+    ],
+)
+def test_bad_input_raises_value_error(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
+
+
+def test_nan_in_padding_is_ignored(rng):
+    x = rng.normal(size=(1, 6, 3)).astype(np.float32)
+    x[0, 4:] = np.nan
+    idx, d = knn_positions(x, 3, [4])
+    assert np.isfinite(d[0, :4]).all() and (idx[0, 4:] == -1).all()

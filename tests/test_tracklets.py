@@ -1,0 +1,172 @@
+import numpy as np
+import pytest
+from reference import cluster_tracklets_ref, moving_markers, tracklet_edges_ref, tracklet_labels_ref
+
+from romo.kernels import build_tracklets, tracklet_edges, tracklet_labels
+
+PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
+
+
+def noisy_features(truth, rng, d=16, noise=0.3):
+    """Features that identify the true marker (ghosts get random ones)."""
+    proto = rng.normal(size=(truth.max() + 2, d))
+    return (proto[truth] + noise * rng.normal(size=(len(truth), d))).astype(np.float32)
+
+
+def edge_set(later, earlier):
+    return set(zip(later.tolist(), earlier.tolist()))
+
+
+@pytest.mark.parametrize("with_features", [False, True])
+def test_edges_match_reference(rng, with_features):
+    pts, off, truth = moving_markers(40, 12, rng, n_ghosts=3, drop=0.1, speed=0.02)
+    pts[rng.random(len(pts)) < 0.02] = np.nan  # NaN rows take no part
+    feats = noisy_features(truth, rng) if with_features else None
+    later, earlier, w = tracklet_edges(pts, off, feats, **PARAMS)
+    assert later.dtype == np.int64 and w.dtype == np.float32
+    r_later, r_earlier, r_w, r_pos, r_fet = tracklet_edges_ref(pts, off, feats, **PARAMS)
+    # Pairs within float32 rounding of a threshold may fall on either side.
+    near = (np.abs(r_pos - PARAMS["th_pos"]) < 1e-5) | (with_features & (np.abs(r_fet - PARAMS["th_fet"]) < 1e-5))
+    ours, ref = edge_set(later, earlier), edge_set(r_later, r_earlier)
+    assert edge_set(r_later[~near], r_earlier[~near]) <= ours <= ref | edge_set(r_later[near], r_earlier[near])
+    assert len(ref) > 100
+    np.testing.assert_array_equal(np.lexsort((earlier, later)), np.arange(len(later)))  # sorted by (later, earlier)
+    lookup = dict(zip(zip(r_later.tolist(), r_earlier.tolist()), r_w))
+    np.testing.assert_allclose(w, [lookup[e] for e in zip(later.tolist(), earlier.tolist())], rtol=1e-5, atol=1e-6)
+    frame = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    gaps = frame[later] - frame[earlier]
+    assert gaps.min() >= 1 and gaps.max() <= PARAMS["window"]
+
+
+@pytest.mark.parametrize("with_features", [False, True])
+def test_clustering_matches_reference(rng, with_features):
+    pts, off, truth = moving_markers(60, 15, rng, n_ghosts=4, drop=0.15, speed=0.02)
+    feats = noisy_features(truth, rng) if with_features else None
+    ids = build_tracklets(pts, off, feats, **PARAMS)
+    later, earlier, w = tracklet_edges(pts, off, feats, **PARAMS)
+    valid = np.isfinite(pts).all(1)
+    np.testing.assert_array_equal(ids, cluster_tracklets_ref(later, earlier, w, off, PARAMS["window"], valid))
+
+
+def test_tracklets_are_cliques_with_one_point_per_frame(rng):
+    pts, off, truth = moving_markers(80, 20, rng, n_ghosts=5, drop=0.1, speed=0.03)
+    ids = build_tracklets(pts, off, **PARAMS)
+    later, earlier, _ = tracklet_edges(pts, off, **PARAMS)
+    edges = edge_set(later, earlier)
+    frame = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    for t in np.unique(ids):
+        members = np.nonzero(ids == t)[0]
+        assert len(set(frame[members])) == len(members)
+        for i, a in enumerate(members):
+            for b in members[i + 1 :]:
+                if abs(frame[a] - frame[b]) <= PARAMS["window"]:
+                    assert (max(a, b), min(a, b)) in edges
+    assert np.all(np.diff(np.unique(ids)) == 1) and ids.min() == 0
+    first = [np.nonzero(ids == t)[0][0] for t in range(ids.max() + 1)]
+    assert first == sorted(first)  # numbered in order of first point
+
+
+def test_well_separated_markers_give_pure_long_tracklets(rng):
+    pts, off, truth = moving_markers(200, 10, rng, drop=0.0, speed=0.005)
+    ids = build_tracklets(pts, off, window=2, th_pos=0.05)
+    for t in np.unique(ids):
+        assert len(np.unique(truth[ids == t])) == 1
+    assert ids.max() + 1 < 3 * 10  # a handful of tracklets per marker at most
+
+
+def test_no_edges_at_all():
+    pts = np.array([[0, 0, 0], [5, 5, 5], [10, 10, 10]], np.float32)
+    ids = build_tracklets(pts, np.array([0, 1, 2, 3]), th_pos=0.1)
+    np.testing.assert_array_equal(ids, [0, 1, 2])
+    later, _, _ = tracklet_edges(np.zeros((0, 3), np.float32), np.array([0]))
+    assert later.shape == (0,)
+    assert build_tracklets(np.zeros((0, 3), np.float32), np.array([0, 0, 0])).shape == (0,)
+
+
+def test_nan_rows_get_no_tracklet():
+    pts = np.array([[0, 0, 0], [np.nan, 0, 0], [0, 0, 0.01], [0, 0, 0.02]], np.float32)
+    ids = build_tracklets(pts, np.array([0, 2, 3, 4]))
+    np.testing.assert_array_equal(ids, [0, -1, 0, 0])
+
+
+def test_float64_points_are_accepted(rng):
+    pts, off, _ = moving_markers(20, 5, rng, dtype=np.float64)
+    np.testing.assert_array_equal(build_tracklets(pts, off), build_tracklets(pts.astype(np.float32), off))
+
+
+@pytest.mark.parametrize("q", [0.0, 1.0, 2.0, 0.5])
+def test_labels_match_reference(rng, q):
+    pts, off, truth = moving_markers(50, 12, rng, n_ghosts=3, drop=0.1, speed=0.005)
+    ids = build_tracklets(pts, off, **PARAMS)
+    L = 12
+    logits = rng.normal(size=(len(pts), L + 1))
+    logits[np.arange(len(pts)), np.where(truth >= 0, truth, L)] += 2.0
+    conf = (np.exp(logits) / np.exp(logits).sum(1, keepdims=True)).astype(np.float32)
+    point, per_tracklet = tracklet_labels(ids, off, conf, q)
+    ref_point, ref_tracklet = tracklet_labels_ref(ids, off, conf, q)
+    np.testing.assert_array_equal(per_tracklet, ref_tracklet)
+    np.testing.assert_array_equal(point, ref_point)
+    frame = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    real = point >= 0
+    pairs = set()
+    for f, lab in zip(frame[real], point[real]):
+        assert (f, lab) not in pairs  # no two points of a frame share a real label
+        pairs.add((f, lab))
+    per_point = np.where(conf.argmax(1) == L, -1, conf.argmax(1))
+    assert (point == truth).mean() > max(0.9, (per_point == truth).mean() + 0.1)  # pooling pays
+
+
+def test_conflict_goes_to_the_stronger_tracklet():
+    # Two tracklets in the same frames both prefer label 0; the stronger keeps it.
+    off = np.array([0, 2, 4])
+    ids = np.array([0, 1, 0, 1])
+    conf = np.array([[0.9, 0.05, 0.05], [0.6, 0.3, 0.1], [0.9, 0.05, 0.05], [0.6, 0.3, 0.1]], np.float32)
+    point, per = tracklet_labels(ids, off, conf, 1.0)
+    np.testing.assert_array_equal(per, [0, 1])
+    # With the dustbin above every free label, the loser becomes a ghost instead.
+    conf[[1, 3]] = [0.6, 0.1, 0.3]
+    _, per = tracklet_labels(ids, off, conf, 1.0)
+    np.testing.assert_array_equal(per, [0, -1])
+
+
+def test_voting_ignores_confidence_size():
+    off = np.array([0, 1, 2, 3])
+    ids = np.array([0, 0, 0])
+    conf = np.array([[0.4, 0.35, 0.25], [0.4, 0.35, 0.25], [0.0, 1.0, 0.0]], np.float32)
+    assert tracklet_labels(ids, off, conf, 0.0)[1][0] == 0  # two votes for label 0
+    assert tracklet_labels(ids, off, conf, 1.0)[1][0] == 1  # sum 1.7 for label 1
+
+
+def test_label_runtime_is_linear_in_frames(rng):
+    # Not a timing: the number of edges (the work) per frame must not grow with the take.
+    per_frame = []
+    for T in (100, 400):
+        pts, off, _ = moving_markers(T, 20, np.random.default_rng(1), n_ghosts=2, speed=0.01)
+        later, _, _ = tracklet_edges(pts, off, window=8, th_pos=0.05)
+        per_frame.append(len(later) / T)
+    assert per_frame[1] < 1.5 * per_frame[0]
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda: build_tracklets(np.zeros((3, 2), np.float32), np.array([0, 3])), r"points: expected shape \(P, 3\)"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.float32), np.array([0, 2])), r"offsets\[-1\] = 2"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.float32), np.array([1, 3])), r"offsets\[0\] = 1"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.float32), np.array([0, 2, 1, 3])), "non-decreasing"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.float32), np.array([0, 3.0])), "integer"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.int32), np.array([0, 3])), "float32 or float64"),
+        (lambda: build_tracklets(np.full((3, 3), np.inf, np.float32), np.array([0, 3])), "inf"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.float32), np.array([0, 3]), th_pos=0), "th_pos"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.float32), np.array([0, 3]), window=-1), "window"),
+        (lambda: build_tracklets(np.zeros((3, 3), np.float32), np.array([0, 3]), np.zeros((2, 4))), "features"),
+        (lambda: tracklet_labels(np.array([0, 0]), np.array([0, 2]), np.ones((2, 3), np.float32)), "two points of frame 0"),
+        (lambda: tracklet_labels(np.array([0, 1]), np.array([0, 2]), -np.ones((2, 3), np.float32)), "confidences"),
+        (lambda: tracklet_labels(np.array([0, 1]), np.array([0, 2]), np.ones((2, 3), np.float32), q=-1), "q: expected"),
+        (lambda: tracklet_labels(np.array([0, -2]), np.array([0, 2]), np.ones((2, 3), np.float32)), "ids"),
+        (lambda: tracklet_labels(np.array([0, 1]), np.array([0, 3]), np.ones((2, 3), np.float32)), "offsets"),
+    ],
+)
+def test_bad_input_raises_value_error(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
