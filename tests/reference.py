@@ -157,14 +157,17 @@ def cluster_tracklets_ref(later, earlier, weight, offsets, window, valid):
 
 
 def tracklet_labels_ref(ids, offsets, conf, q):
-    """L-q pooled labels with the kernel's conflict rule, written with dicts and sorts."""
+    """L-q pooled labels with the kernel's conflict rule, written with sorts and a set."""
     conf = np.asarray(conf, np.float64)
     L = conf.shape[1] - 1
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
     n_tr = int(ids.max(initial=-1)) + 1
+    order = np.argsort(ids, kind="stable")
+    order = order[ids[order] >= 0]
+    groups = np.split(order, np.cumsum(np.bincount(ids[order], minlength=n_tr))[:-1])
     scores = np.zeros((n_tr, L + 1))
-    for t in range(n_tr):
-        c = conf[ids == t]
+    for t, members in enumerate(groups):
+        c = conf[members]
         if q == 0:
             scores[t] = np.bincount(c.argmax(1), minlength=L + 1)
         else:
@@ -174,7 +177,7 @@ def tracklet_labels_ref(ids, offsets, conf, q):
     taken = set()
     labels = np.full(n_tr, -1, np.int32)
     for t in sorted(range(n_tr), key=lambda t: (-best[t], t)):
-        frames = frame[ids == t]
+        frames = frame[groups[t]].tolist()
         s = scores[t]
         for lab in sorted((l for l in range(L) if s[l] > s[L] and s[l] > 0), key=lambda l: (-s[l], l)):
             if all((f, lab) not in taken for f in frames):
@@ -185,20 +188,21 @@ def tracklet_labels_ref(ids, offsets, conf, q):
     return point, labels
 
 
-def moving_markers(T, N, rng, n_ghosts=0, drop=0.0, speed=0.01, dtype=np.float32):
-    """A synthetic raw take: N markers drifting smoothly (metres, about `speed` m per frame),
-    shuffled per frame, with dropped markers and uniform ghosts.
+def moving_markers(T, N, rng, n_ghosts=0, drop=0.0, speed=0.01, dtype=np.float32, extent=(1.0, 1.0, 1.0)):
+    """A synthetic raw take: N markers drifting smoothly (metres, about `speed` m per frame)
+    in a box of half-sizes `extent`, shuffled per frame, with dropped markers and uniform ghosts.
 
     Returns points (P, 3), offsets (T + 1,), truth (P,) marker index or -1 for ghosts.
     """
-    start = rng.uniform(-1, 1, (N, 3))
+    extent = np.asarray(extent)
+    start = rng.uniform(-extent, extent, (N, 3))
     vel = rng.normal(0, speed, (N, 3))
     wobble = rng.normal(0, speed / 4, (T, N, 3)).cumsum(0) * 0.1
     pos = start[None] + vel[None] * np.arange(T)[:, None, None] + wobble
     pts, truth, offsets = [], [], [0]
     for t in range(T):
         keep = np.nonzero(rng.random(N) >= drop)[0]
-        g = rng.uniform(-1.5, 1.5, (n_ghosts, 3))
+        g = rng.uniform(-1.5 * extent, 1.5 * extent, (n_ghosts, 3))
         frame = np.concatenate([pos[t, keep], g])
         lab = np.concatenate([keep, np.full(n_ghosts, -1)])
         perm = rng.permutation(len(frame))

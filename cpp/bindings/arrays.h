@@ -3,16 +3,32 @@
 #pragma once
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include <cmath>
 #include <sstream>
+#include <optional>
 #include <string>
+#include <tuple>
 #include <vector>
 
 namespace romo::bind {
 namespace py = pybind11;
 
 enum class Precision { f32, f64 };
+
+// An array argument: anything numpy.asarray takes (lists too), converted
+// without changing its dtype; the checks below then name what is wrong.
+struct ArrayLike : py::array {
+  ArrayLike() = default;
+  explicit ArrayLike(py::array a) : py::array(std::move(a)) {}
+};
+
+// Optional array arguments (None allowed) and pairs of arrays returned: typed
+// so that the generated stubs read `ArrayLike | None` and `tuple[...]`.
+using OptArray = std::optional<ArrayLike>;
+using Pair = std::tuple<py::array, py::array>;
+using Triple = std::tuple<py::array, py::array, py::array>;
 
 inline std::string shape_str(const py::array& a) {
   std::ostringstream s;
@@ -67,10 +83,9 @@ inline py::array_t<int64_t, py::array::c_style> int64_array(const py::array& a, 
 }
 
 // Per-item valid counts: None means all `full` valid; else (B,) ints in [0, full].
-inline std::vector<int64_t> counts_or_full(const py::object& counts, py::ssize_t B, int64_t full, const char* name) {
-  if (counts.is_none()) return std::vector<int64_t>(B, full);
-  const auto c = int64_array(py::array::ensure(counts), name);
-  if (!c) fail(std::string(name) + ": expected an integer array or None");
+inline std::vector<int64_t> counts_or_full(const OptArray& counts, py::ssize_t B, int64_t full, const char* name) {
+  if (!counts.has_value()) return std::vector<int64_t>(B, full);
+  const auto c = int64_array(*counts, name);
   check_shape(c, name, {B}, "(B,)");
   std::vector<int64_t> out(c.data(), c.data() + B);
   for (py::ssize_t b = 0; b < B; ++b)
@@ -86,3 +101,18 @@ py::array_t<T> empty(std::vector<py::ssize_t> shape) {
 }
 
 }  // namespace romo::bind
+
+namespace pybind11::detail {
+template <>
+struct type_caster<romo::bind::ArrayLike> {
+  PYBIND11_TYPE_CASTER(romo::bind::ArrayLike, const_name("numpy.typing.ArrayLike"));
+  bool load(handle src, bool) {
+    if (src.is_none()) return false;
+    array a = array::ensure(src);  // clears the Python error when it cannot convert
+    if (!a) return false;
+    value = romo::bind::ArrayLike(std::move(a));
+    return true;
+  }
+  static handle cast(const romo::bind::ArrayLike& a, return_value_policy, handle) { return a.inc_ref(); }
+};
+}  // namespace pybind11::detail

@@ -41,7 +41,7 @@ Tree check_parents(const py::array& parents_in, py::ssize_t K) {
 }
 
 template <class T>
-py::tuple fk_t(const py::array& rot_in, const py::array& trans_in, const py::array& off_in, const Tree& tree) {
+Pair fk_t(const py::array& rot_in, const py::array& trans_in, const py::array& off_in, const Tree& tree) {
   const auto rot = contiguous<T>(rot_in);
   const auto trans = contiguous<T>(trans_in);
   const auto off = contiguous<T>(off_in);
@@ -57,12 +57,12 @@ py::tuple fk_t(const py::array& rot_in, const py::array& trans_in, const py::arr
     py::gil_scoped_release release;
     forward_kinematics<T>(rot.data(), trans.data(), off.data(), tree, F, g, x);
   }
-  return py::make_tuple(G, X);
+  return Pair(G, X);
 }
 
 template <class T>
-py::tuple ik_t(const py::array& joints_in, const py::array& twist_in, const py::array& off_in,
-               const py::object& weights_in, const Tree& tree, bool hybrid) {
+Pair ik_t(const py::array& joints_in, const py::array& twist_in, const py::array& off_in,
+               const OptArray& weights_in, const Tree& tree, bool hybrid) {
   const auto J = contiguous<T>(joints_in);
   const auto tw = contiguous<T>(twist_in);
   const auto off = contiguous<T>(off_in);
@@ -76,9 +76,8 @@ py::tuple ik_t(const py::array& joints_in, const py::array& twist_in, const py::
       fail("offsets[" + std::to_string(k) + "] is zero: IK needs a non-zero rest bone for every non-root joint");
   }
   std::vector<T> w(K, T(1));
-  if (!weights_in.is_none()) {
-    const py::array wa = py::array::ensure(weights_in);
-    if (!wa) fail("child_weights: expected a (K,) float array or None");
+  if (weights_in.has_value()) {
+    const py::array& wa = *weights_in;
     same_precision(wa, "child_weights", precision_of(joints_in, "joints"));
     check_shape(wa, "child_weights", {K}, "(K,)");
     const auto wc = contiguous<T>(wa);
@@ -102,7 +101,7 @@ py::tuple ik_t(const py::array& joints_in, const py::array& twist_in, const py::
     py::gil_scoped_release release;
     inverse_kinematics<T>(J.data(), tw.data(), off.data(), w.data(), tree, F, hybrid, r, t);
   }
-  return py::make_tuple(R, trans);
+  return Pair(R, trans);
 }
 
 // Applies f(i) over the flattened leading axes with the GIL released.
@@ -148,7 +147,7 @@ py::array twist_rot_t(const py::array& u_in, const py::array& cs_in, const std::
 }
 
 template <class T>
-py::tuple twist_swing_t(const py::array& r_in, const py::array& u_in, const std::vector<py::ssize_t>& lead,
+Pair twist_swing_t(const py::array& r_in, const py::array& u_in, const std::vector<py::ssize_t>& lead,
                         bool shared_axis) {
   const auto r = contiguous<T>(r_in);
   const auto u = contiguous<T>(u_in);
@@ -166,11 +165,11 @@ py::tuple twist_swing_t(const py::array& r_in, const py::array& u_in, const std:
                                                      Eigen::Map<const Vec3<T>>(pu + (shared_axis ? 0 : 3 * i)),
                                                      pc[2 * i], pc[2 * i + 1]);
   });
-  return py::make_tuple(S, CS);
+  return Pair(S, CS);
 }
 
 template <class T>
-py::array kabsch_t(const py::array& s_in, const py::array& d_in, const py::object& w_in,
+py::array kabsch_t(const py::array& s_in, const py::array& d_in, const OptArray& w_in,
                    const std::vector<py::ssize_t>& lead, py::ssize_t M) {
   const auto s = contiguous<T>(s_in);
   const auto d = contiguous<T>(d_in);
@@ -178,9 +177,8 @@ py::array kabsch_t(const py::array& s_in, const py::array& d_in, const py::objec
   check_finite(s.data(), n * M * 3, "src");
   check_finite(d.data(), n * M * 3, "dst");
   py::array_t<T, py::array::c_style> w;
-  if (!w_in.is_none()) {
-    const py::array wa = py::array::ensure(w_in);
-    if (!wa) fail("weights: expected a float array or None");
+  if (w_in.has_value()) {
+    const py::array& wa = *w_in;
     same_precision(wa, "weights", precision_of(s_in, "src"));
     check_shape(wa, "weights", concat(lead, {M}), "(..., M) matching src");
     w = contiguous<T>(wa);
@@ -188,7 +186,7 @@ py::array kabsch_t(const py::array& s_in, const py::array& d_in, const py::objec
       if (!(w.data()[i] >= 0) || !std::isfinite(w.data()[i])) fail("weights: expected finite weights >= 0");
   }
   auto out = empty<T>(concat(lead, {3, 3}));
-  const T *ps = s.data(), *pd = d.data(), *pw = w_in.is_none() ? nullptr : w.data();
+  const T *ps = s.data(), *pd = d.data(), *pw = !w_in.has_value() ? nullptr : w.data();
   T* o = out.mutable_data();
   for_each_item(n, [&](py::ssize_t i) {
     Eigen::Map<Mat3<T>>(o + 9 * i) = kabsch<T>(reinterpret_cast<const Vec3<T>*>(ps + i * M * 3),
@@ -211,7 +209,7 @@ bool axis_is_shared(const py::array& axis, const std::vector<py::ssize_t>& lead)
 void bind_kinematics(py::module_& m) {
   m.def(
       "forward_kinematics",
-      [](const py::array& local_rot, const py::array& root_trans, const py::array& offsets, const py::array& parents) {
+      [](const ArrayLike& local_rot, const ArrayLike& root_trans, const ArrayLike& offsets, const ArrayLike& parents) {
         const Precision p = precision_of(local_rot, "local_rot");
         same_precision(root_trans, "root_trans", p);
         same_precision(offsets, "offsets", p);
@@ -240,8 +238,8 @@ Returns:
     (global_rot, global_pos): (F, K, 3, 3) and (F, K, 3), same dtype.)doc");
   m.def(
       "inverse_kinematics",
-      [](const py::array& joints, const py::array& twist, const py::array& offsets, const py::array& parents,
-         const py::object& child_weights, bool hybrid) {
+      [](const ArrayLike& joints, const ArrayLike& twist, const ArrayLike& offsets, const ArrayLike& parents,
+         const OptArray& child_weights, bool hybrid) {
         const Precision p = precision_of(joints, "joints");
         same_precision(twist, "twist", p);
         same_precision(offsets, "offsets", p);
@@ -279,7 +277,7 @@ Returns:
     exactly when they come from a skeleton with the template's bone lengths.)doc");
   m.def(
       "swing_rotation",
-      [](const py::array& a, const py::array& b) -> py::array {
+      [](const ArrayLike& a, const ArrayLike& b) -> py::array {
         const Precision p = precision_of(a, "a");
         same_precision(b, "b", p);
         const auto lead = leading(a, "a", {3}, "(..., 3)");
@@ -301,7 +299,7 @@ Returns:
     (..., 3, 3) rotations with R a/|a| = b/|b|.)doc");
   m.def(
       "twist_rotation",
-      [](const py::array& axis, const py::array& cos_sin) -> py::array {
+      [](const ArrayLike& axis, const ArrayLike& cos_sin) -> py::array {
         const Precision p = precision_of(cos_sin, "cos_sin");
         same_precision(axis, "axis", p);
         const auto lead = leading(cos_sin, "cos_sin", {2}, "(..., 2)");
@@ -323,7 +321,7 @@ Returns:
     (..., 3, 3) rotations.)doc");
   m.def(
       "twist_swing",
-      [](const py::array& rot, const py::array& axis) {
+      [](const ArrayLike& rot, const ArrayLike& axis) {
         const Precision p = precision_of(rot, "rot");
         same_precision(axis, "axis", p);
         const auto lead = leading(rot, "rot", {3, 3}, "(..., 3, 3)");
@@ -345,7 +343,7 @@ Returns:
     (swing, cos_sin): (..., 3, 3) and (..., 2) = (cos theta, sin theta).)doc");
   m.def(
       "kabsch",
-      [](const py::array& src, const py::array& dst, const py::object& weights) -> py::array {
+      [](const ArrayLike& src, const ArrayLike& dst, const OptArray& weights) -> py::array {
         const Precision p = precision_of(src, "src");
         same_precision(dst, "dst", p);
         if (src.ndim() < 2) fail("src: expected shape (..., M, 3), got " + shape_str(src));

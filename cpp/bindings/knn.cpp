@@ -6,7 +6,7 @@ namespace {
 
 
 template <class T>
-py::tuple knn_t(const py::array& x_in, const std::vector<int64_t>& counts, int64_t k, bool positions) {
+Pair knn_t(const py::array& x_in, const std::vector<int64_t>& counts, int64_t k, bool positions) {
   const auto x = contiguous<T>(x_in);
   const py::ssize_t B = x.shape(0), n = x.shape(1), d = x.shape(2);
   for (py::ssize_t b = 0; b < B; ++b) check_finite(x.data() + b * n * d, counts[b] * d, positions ? "points" : "features");
@@ -19,10 +19,10 @@ py::tuple knn_t(const py::array& x_in, const std::vector<int64_t>& counts, int64
     if (positions) knn_positions<T>(x.data(), B, n, counts.data(), k, I, D);
     else knn_features<T>(x.data(), B, n, d, counts.data(), k, I, D);
   }
-  return py::make_tuple(idx, dist2);
+  return Pair(idx, dist2);
 }
 
-py::tuple knn_entry(const py::array& x, int64_t k, const py::object& counts, bool positions) {
+Pair knn_entry(const py::array& x, int64_t k, const OptArray& counts, bool positions) {
   const char* name = positions ? "points" : "features";
   const Precision p = precision_of(x, name);
   check_shape(x, name, {-1, -1, positions ? 3 : -1}, positions ? "(B, n, 3)" : "(B, n, d)");
@@ -64,7 +64,7 @@ void bind_knn(py::module_& m) {
       "Padding rows (i >= counts[b]) get index -1 and distance inf.";
   m.def(
       "knn_positions",
-      [](const py::array& points, int64_t k, const py::object& counts) { return knn_entry(points, k, counts, true); },
+      [](const ArrayLike& points, int64_t k, const OptArray& counts) { return knn_entry(points, k, counts, true); },
       py::arg("points"), py::arg("k"), py::arg("counts") = py::none(),
       (std::string("k nearest neighbours in 3D per frame (nanoflann k-d tree).\n\n"
                    "Args:\n    points: (B, n, 3) float32/float64 metres, padded frames.\n"
@@ -73,7 +73,7 @@ void bind_knn(py::module_& m) {
        rule).c_str());
   m.def(
       "knn_features",
-      [](const py::array& features, int64_t k, const py::object& counts) { return knn_entry(features, k, counts, false); },
+      [](const ArrayLike& features, int64_t k, const OptArray& counts) { return knn_entry(features, k, counts, false); },
       py::arg("features"), py::arg("k"), py::arg("counts") = py::none(),
       (std::string("k nearest neighbours in feature space per frame (brute force, exact differences).\n\n"
                    "Args:\n    features: (B, n, d) float32/float64, padded frames.\n    k: neighbours per point (>= 1).\n"
@@ -82,7 +82,7 @@ void bind_knn(py::module_& m) {
        rule).c_str());
   m.def(
       "edge_features",
-      [](const py::array& features, const py::array& idx_in, const py::object& counts) -> py::array {
+      [](const ArrayLike& features, const ArrayLike& idx_in, const OptArray& counts) -> py::array {
         const Precision p = precision_of(features, "features");
         check_shape(features, "features", {-1, -1, -1}, "(B, n, d)");
         const auto idx = int64_array(idx_in, "idx");

@@ -30,8 +30,8 @@ py::array sinkhorn_t(const py::array& scores_in, double dustbin, int iters, cons
 void bind_sinkhorn(py::module_& m) {
   m.def(
       "sinkhorn_log",
-      [](const py::array& scores, double dustbin, int iters, const py::object& row_counts,
-         const py::object& col_counts) -> py::array {
+      [](const ArrayLike& scores, double dustbin, int iters, const OptArray& row_counts,
+         const OptArray& col_counts) -> py::array {
         const Precision p = precision_of(scores, "scores");
         check_shape(scores, "scores", {-1, -1, -1}, "(B, n, N)");
         if (!std::isfinite(dustbin)) fail("dustbin: expected a finite score, got " + std::to_string(dustbin));

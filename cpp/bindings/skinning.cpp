@@ -41,8 +41,8 @@ py::array skin_t(const py::array& G_in, const py::array& X_in, const py::array& 
 void bind_skinning(py::module_& m) {
   m.def(
       "skin_markers",
-      [](const py::array& global_rot, const py::array& global_pos, const py::array& rest_joints,
-         const py::array& rest_markers, const py::array& weights) -> py::array {
+      [](const ArrayLike& global_rot, const ArrayLike& global_pos, const ArrayLike& rest_joints,
+         const ArrayLike& rest_markers, const ArrayLike& weights) -> py::array {
         const Precision p = precision_of(global_rot, "global_rot");
         same_precision(global_pos, "global_pos", p);
         same_precision(rest_joints, "rest_joints", p);

@@ -56,11 +56,10 @@ struct Features {
   const float* ptr() const { return d ? f.data() : nullptr; }
 };
 
-Features check_features(const py::object& features, const Take& t) {
+Features check_features(const OptArray& features, const Take& t) {
   Features out;
-  if (features.is_none()) return out;
-  const py::array a = py::array::ensure(features);
-  if (!a) fail("features: expected a (P, d) float array or None");
+  if (!features.has_value()) return out;
+  const py::array& a = *features;
   check_shape(a, "features", {t.P, -1}, "(P, d) with P matching points");
   out.f = as_float32(a, "features");
   out.d = a.shape(1);
@@ -80,8 +79,8 @@ Features check_features(const py::object& features, const Take& t) {
 void bind_tracklets(py::module_& m) {
   m.def(
       "tracklet_edges",
-      [](const py::array& points, const py::array& offsets, const py::object& features, int64_t window,
-         double th_pos, double th_fet, double lam) {
+      [](const ArrayLike& points, const ArrayLike& offsets, const OptArray& features, int64_t window,
+         double th_pos, double th_fet, double lam) -> Triple {
         const Take t = check_take(points, offsets);
         const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
         const Features f = check_features(features, t);
@@ -100,7 +99,7 @@ void bind_tracklets(py::module_& m) {
             earlier.mutable_data()[e] = g.nbr[e];
             weight.mutable_data()[e] = g.weight[e];
           }
-        return py::make_tuple(later, earlier, weight);
+        return Triple(later, earlier, weight);
       },
       py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
       py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1,
@@ -121,7 +120,7 @@ Returns:
     an earlier frame) and (E,) float32 weights, sorted by (later, earlier).)doc");
   m.def(
       "build_tracklets",
-      [](const py::array& points, const py::array& offsets, const py::object& features, int64_t window,
+      [](const ArrayLike& points, const ArrayLike& offsets, const OptArray& features, int64_t window,
          double th_pos, double th_fet, double lam) -> py::array {
         const Take t = check_take(points, offsets);
         const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
@@ -152,7 +151,7 @@ Returns:
     -1 for NaN rows.)doc");
   m.def(
       "tracklet_labels",
-      [](const py::array& ids_in, const py::array& offsets, const py::array& conf_in, double q) {
+      [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& conf_in, double q) -> Pair {
         const auto ids = int64_array(ids_in, "ids");
         check_shape(ids, "ids", {-1}, "(P,)");
         const py::ssize_t P = ids.shape(0);
@@ -195,7 +194,7 @@ Returns:
         }
         auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
         std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
-        return py::make_tuple(point_labels, tl);
+        return Pair(point_labels, tl);
       },
       py::arg("ids"), py::arg("offsets"), py::arg("confidences"), py::arg("q") = 1.0,
       R"doc(Tracklet labels from L-q pooled confidences (RoMo Sec. 3.2, Eq. 3).

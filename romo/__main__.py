@@ -1,0 +1,5 @@
+import sys
+
+from romo.cli import main
+
+sys.exit(main())
