@@ -6,6 +6,7 @@
 #include <memory>
 #include <nanoflann.hpp>
 #include <numeric>
+#include <array>
 
 namespace romo {
 namespace {
@@ -46,27 +47,25 @@ struct RadiusCollector {
 
 bool is_valid(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]); }
 
-// Stable LSD radix sort of non-negative floats: returns the permutation.
-std::vector<uint32_t> argsort_nonnegative(const std::vector<float>& w) {
-  const size_t E = w.size();
-  std::vector<uint32_t> keys(E), order(E), keys2(E), order2(E);
-  for (size_t e = 0; e < E; ++e) {
-    std::memcpy(&keys[e], &w[e], 4);  // non-negative IEEE floats sort as integers
-    order[e] = static_cast<uint32_t>(e);
+// An edge for the greedy pass: its weight's bits and its two points.
+struct SortedEdge {
+  uint32_t key;  // non-negative IEEE floats order as their bit patterns
+  int32_t later, earlier;
+};
+
+// Stable LSD radix sort by key (11-bit digits; digits equal across all keys
+// are skipped). Sorting the records themselves, rather than an index,
+// keeps the greedy pass reading memory in order.
+void radix_sort(std::vector<SortedEdge>& edges) {
+  std::vector<SortedEdge> tmp(edges.size());
+  for (int shift = 0; shift < 32; shift += 11) {
+    std::vector<size_t> count(2049, 0);
+    for (const auto& e : edges) ++count[((e.key >> shift) & 0x7FF) + 1];
+    if (std::count(count.begin(), count.end(), edges.size()) == 1) continue;  // one bucket: nothing to do
+    for (size_t b = 1; b <= 2048; ++b) count[b] += count[b - 1];
+    for (const auto& e : edges) tmp[count[(e.key >> shift) & 0x7FF]++] = e;
+    edges.swap(tmp);
   }
-  for (int shift = 0; shift < 32; shift += 16) {
-    std::vector<size_t> count(65537, 0);
-    for (size_t e = 0; e < E; ++e) ++count[((keys[e] >> shift) & 0xFFFF) + 1];
-    for (size_t b = 1; b <= 65536; ++b) count[b] += count[b - 1];
-    for (size_t e = 0; e < E; ++e) {
-      const size_t dst = count[(keys[e] >> shift) & 0xFFFF]++;
-      keys2[dst] = keys[e];
-      order2[dst] = order[e];
-    }
-    keys.swap(keys2);
-    order.swap(order2);
-  }
-  return order;
 }
 
 // A tracklet with two or more points: the point it holds in each frame of
@@ -187,15 +186,32 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& g, const float* poin
     for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
 
   // Edge list in ascending weight; the stable sort keeps (later, earlier) order for ties.
-  std::vector<int32_t> src(g.nbr.size());
+  std::vector<SortedEdge> edges(g.nbr.size());
   for (int64_t p = 0; p < P; ++p)
-    for (int64_t e = g.row_ptr[p]; e < g.row_ptr[p + 1]; ++e) src[e] = static_cast<int32_t>(p);
-  const std::vector<uint32_t> order = argsort_nonnegative(g.weight);
+    for (int64_t e = g.row_ptr[p]; e < g.row_ptr[p + 1]; ++e) {
+      std::memcpy(&edges[e].key, &g.weight[e], 4);
+      edges[e].later = static_cast<int32_t>(p);
+      edges[e].earlier = g.nbr[e];
+    }
+  radix_sort(edges);
 
-  auto adjacent = [&](int32_t x, int32_t y) {
-    const int32_t a = std::max(x, y), b = std::min(x, y);
-    return std::binary_search(g.nbr.begin() + g.row_ptr[a], g.nbr.begin() + g.row_ptr[a + 1], b);
-  };
+  // Symmetric adjacency (earlier then later neighbours, so each row is
+  // ascending): the checks below look up many partners of one point x, and
+  // x's own row then stays in cache.
+  std::vector<int64_t> sym_ptr(P + 1, 0);
+  for (int64_t p = 0; p < P; ++p) {
+    sym_ptr[p + 1] += g.row_ptr[p + 1] - g.row_ptr[p];
+    for (int64_t e = g.row_ptr[p]; e < g.row_ptr[p + 1]; ++e) ++sym_ptr[g.nbr[e] + 1];
+  }
+  for (int64_t p = 0; p < P; ++p) sym_ptr[p + 1] += sym_ptr[p];
+  std::vector<int32_t> sym(sym_ptr[P]);
+  {
+    std::vector<int64_t> fill(sym_ptr.begin(), sym_ptr.end() - 1);
+    for (int64_t p = 0; p < P; ++p)
+      for (int64_t e = g.row_ptr[p]; e < g.row_ptr[p + 1]; ++e) sym[fill[p]++] = g.nbr[e];
+    for (int64_t p = 0; p < P; ++p)
+      for (int64_t e = g.row_ptr[p]; e < g.row_ptr[p + 1]; ++e) sym[fill[g.nbr[e]]++] = static_cast<int32_t>(p);
+  }
 
   // Each tracklet is named by one of its points; members form a linked list.
   std::vector<int32_t> owner(P), next(P, -1), tail(P), size(P, 1), span_of(P, -1);
@@ -216,20 +232,44 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& g, const float* poin
     const auto [llo, lhi] = frame_range(large);
     for (int32_t x = small; x >= 0; x = next[x]) {
       const int64_t f = frame_of[x];
+      if (f + window < llo || f - window > lhi) continue;  // no point of `large` within the window
       if (point_at(large, f) >= 0) return false;
+      // The partners y come in ascending frame, hence ascending index: walk
+      // x's (ascending) adjacency row alongside instead of searching it.
+      const int32_t* row = sym.data() + sym_ptr[x];
+      const int32_t* row_end = sym.data() + sym_ptr[x + 1];
       for (int64_t h = std::max(f - window, llo); h <= std::min(f + window, lhi); ++h) {
         const int32_t y = point_at(large, h);
-        if (y >= 0 && !adjacent(x, y)) return false;
+        if (y < 0) continue;
+        while (row < row_end && *row < y) ++row;
+        if (row == row_end || *row != y) return false;
       }
     }
     return true;
   };
 
-  for (const uint32_t e : order) {
-    int32_t a = owner[src[e]], b = owner[g.nbr[e]];
-    if (a == b) continue;
+  // Tracklets only grow, so two that cannot merge never can. Each keeps the
+  // names of the last two it failed with (a name dies when its tracklet is
+  // absorbed and is never reused), so the many edges between two
+  // neighbouring markers' tracklets do not each re-run the check.
+  std::vector<std::array<int32_t, 2>> failed_with(P, {-1, -1});
+  auto known_failure = [&](int32_t a, int32_t b) {
+    return failed_with[a][0] == b || failed_with[a][1] == b || failed_with[b][0] == a || failed_with[b][1] == a;
+  };
+  auto remember_failure = [&](int32_t a, int32_t b) {
+    for (const auto [x, y] : {std::pair{a, b}, std::pair{b, a}}) {
+      failed_with[x][1] = failed_with[x][0];
+      failed_with[x][0] = y;
+    }
+  };
+  for (const SortedEdge& e : edges) {
+    int32_t a = owner[e.later], b = owner[e.earlier];
+    if (a == b || known_failure(a, b)) continue;
     if (size[a] < size[b]) std::swap(a, b);  // b is the smaller: walk it
-    if (!can_merge(b, a)) continue;
+    if (!can_merge(b, a)) {
+      remember_failure(a, b);
+      continue;
+    }
     if (span_of[a] < 0) {
       if (free_spans.empty()) { spans.emplace_back(); free_spans.push_back(int32_t(spans.size() - 1)); }
       span_of[a] = free_spans.back();
@@ -287,22 +327,21 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
   for (int64_t t = 0; t < T; ++t)
     for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
 
-  // Scores: (n_tr, L + 1). Powers and sums in double; the 1/q root is kept
-  // because tracklets are ordered across each other by these values.
-  std::vector<float> score(n_tr * L1, 0.f);
+  // Scores (n_tr, L + 1), each tracklet's summed in double; the 1/q root is
+  // kept because tracklets are ordered across each other by these values.
+  std::vector<float> score(static_cast<size_t>(n_tr) * L1, 0.f);
 #pragma omp parallel for schedule(dynamic, 64)
   for (int64_t t = 0; t < n_tr; ++t) {
     std::vector<double> acc(L1, 0.0);
     for (int64_t i = start[t]; i < start[t + 1]; ++i) {
       const float* c = conf + members[i] * L1;
-      if (q == 0.0) {
-        acc[std::max_element(c, c + L1) - c] += 1.0;
-      } else {
-        for (int64_t l = 0; l < L1; ++l) acc[l] += q == 1.0 ? c[l] : std::pow(double(c[l]), q);
-      }
+      if (q == 0.0) acc[std::max_element(c, c + L1) - c] += 1.0;
+      else if (q == 1.0) for (int64_t l = 0; l < L1; ++l) acc[l] += c[l];
+      else if (q == 2.0) for (int64_t l = 0; l < L1; ++l) acc[l] += double(c[l]) * c[l];
+      else for (int64_t l = 0; l < L1; ++l) acc[l] += std::pow(double(c[l]), q);
     }
     for (int64_t l = 0; l < L1; ++l)
-      score[t * L1 + l] = float(q == 0.0 || q == 1.0 ? acc[l] : std::pow(acc[l], 1.0 / q));
+      score[t * L1 + l] = float(q == 0.0 || q == 1.0 ? acc[l] : q == 2.0 ? std::sqrt(acc[l]) : std::pow(acc[l], 1.0 / q));
   }
   std::vector<float> best(n_tr);
   for (int64_t t = 0; t < n_tr; ++t)
@@ -311,24 +350,27 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
   std::iota(visit.begin(), visit.end(), int64_t(0));
   std::stable_sort(visit.begin(), visit.end(), [&](int64_t a, int64_t b) { return best[a] > best[b]; });
 
-  std::vector<uint8_t> taken(static_cast<size_t>(T) * std::max<int64_t>(L, 1), 0);
+  // The labels taken in each frame, as bitsets: the labels still free for a
+  // tracklet are the complement of the union over its frames, so each
+  // tracklet costs O(length * L / 64 + L) whatever the conflicts.
+  const int64_t wpf = (L + 63) / 64;
+  std::vector<uint64_t> taken(static_cast<size_t>(T) * wpf, 0), busy(wpf);
   labels_per_tracklet.assign(n_tr, -1);
-  std::vector<int64_t> cand;
   for (const int64_t t : visit) {
-    const float* s = &score[t * L1];
-    cand.clear();
-    for (int64_t l = 0; l < L; ++l)
-      if (s[l] > s[L] && s[l] > 0.f) cand.push_back(l);
-    std::stable_sort(cand.begin(), cand.end(), [s](int64_t a, int64_t b) { return s[a] > s[b]; });
-    for (const int64_t l : cand) {
-      bool free = true;
-      for (int64_t i = start[t]; i < start[t + 1] && free; ++i)
-        free = !taken[size_t(frame_of[members[i]]) * L + l];
-      if (!free) continue;
-      for (int64_t i = start[t]; i < start[t + 1]; ++i) taken[size_t(frame_of[members[i]]) * L + l] = 1;
-      labels_per_tracklet[t] = static_cast<int32_t>(l);
-      break;
+    std::fill(busy.begin(), busy.end(), 0);
+    for (int64_t i = start[t]; i < start[t + 1]; ++i) {
+      const uint64_t* row = &taken[size_t(frame_of[members[i]]) * wpf];
+      for (int64_t w = 0; w < wpf; ++w) busy[w] |= row[w];
     }
+    // The best free label that scores above the dustbin and above 0 (ties: lower label).
+    const float* s = &score[t * L1];
+    int64_t chosen = -1;
+    for (int64_t c = 0; c < L; ++c)
+      if (!((busy[c >> 6] >> (c & 63)) & 1) && s[c] > s[L] && s[c] > 0.f && (chosen < 0 || s[c] > s[chosen])) chosen = c;
+    if (chosen < 0) continue;  // a ghost
+    for (int64_t i = start[t]; i < start[t + 1]; ++i)
+      taken[size_t(frame_of[members[i]]) * wpf + (chosen >> 6)] |= uint64_t(1) << (chosen & 63);
+    labels_per_tracklet[t] = static_cast<int32_t>(chosen);
   }
   for (int64_t p = 0; p < P; ++p) point_labels[p] = ids[p] >= 0 ? labels_per_tracklet[ids[p]] : -1;
 }

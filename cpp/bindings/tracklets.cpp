@@ -167,8 +167,14 @@ Returns:
           fail("offsets: expected (T + 1,) with offsets[0] = 0 and offsets[-1] = P = " + std::to_string(P));
         const float* c = conf.data();
         const int64_t* id = ids.data();
-        for (py::ssize_t i = 0; i < P * L1; ++i)
-          if (!(c[i] >= 0) || !std::isfinite(c[i])) fail("confidences: expected finite values >= 0 (probabilities)");
+        // Reductions that vectorise: NaN or inf anywhere makes `poison` NaN.
+        float poison = 0.f, lowest = 0.f;
+#pragma omp simd reduction(+ : poison) reduction(min : lowest)
+        for (py::ssize_t i = 0; i < P * L1; ++i) {
+          poison += c[i] * 0.f;
+          lowest = std::min(lowest, c[i]);
+        }
+        if (!(poison == 0.f) || lowest < 0.f) fail("confidences: expected finite values >= 0 (probabilities)");
         int64_t n_tr = 0;
         for (py::ssize_t p = 0; p < P; ++p) {
           if (id[p] < -1) fail("ids: expected -1 (no tracklet) or a tracklet id >= 0, got " + std::to_string(id[p]));
