@@ -48,7 +48,7 @@ def report(name, size, ref_fn, romo_fn, target, repeats=(3, 5), extra=""):
     romo_s = median_time(romo_fn, repeats[1])
     speedup = ref_s / romo_s
     print(
-        f"kernel={name} size={size} ref_s={ref_s:.4f} romo_s={romo_s:.4f} speedup={speedup:.2f} "
+        f"kernel={name} size={size} ref_s={ref_s:.4g} romo_s={romo_s:.4g} speedup={speedup:.2f} "
         f"target={target:g} met={'yes' if speedup >= target else 'no'}{extra}",
         flush=True,
     )

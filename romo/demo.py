@@ -23,12 +23,22 @@ class DemoConfig:
     seed: int = 0
 
 
+def spread_points(n: int, rng: np.random.Generator, min_gap: float = 0.12) -> np.ndarray:
+    """n points in a body-sized box (0.6 x 0.4 x 1.8 m) at least `min_gap` metres apart, like a suit's markers."""
+    pts: list[np.ndarray] = []
+    while len(pts) < n:
+        p = rng.uniform([-0.3, -0.2, 0.0], [0.3, 0.2, 1.8])
+        if all(np.linalg.norm(p - q) >= min_gap for q in pts):
+            pts.append(p)
+    return np.array(pts)
+
+
 def synthetic_cloud(cfg: DemoConfig, rng: np.random.Generator):
     """Markers drifting about a body-sized volume (metres), shuffled per frame.
 
     Returns points (P, 3) float32, offsets (T + 1,), truth (P,) marker id or -1 (ghost).
     """
-    rest = rng.uniform([-0.25, -0.15, 0.0], [0.25, 0.15, 1.8], (cfg.markers, 3))
+    rest = spread_points(cfg.markers, rng)
     t = np.arange(cfg.frames)[:, None, None] / 30.0
     phase = rng.uniform(0, 2 * np.pi, (1, cfg.markers, 3))
     pos = rest[None] + 0.05 * np.sin(2 * np.pi * 0.5 * t + phase) + np.array([0.3, 0, 0]) * t  # walks at 0.3 m/s
@@ -52,7 +62,7 @@ def noisy_confidences(truth: np.ndarray, n_labels: int, rng: np.random.Generator
     scores = rng.normal(0, 1.0, (B, n, n_labels)).astype(np.float32)
     b, i = np.nonzero((padded_truth >= 0) & (np.arange(n)[None] < counts[:, None]))
     scores[b, i, padded_truth[b, i]] += 6.0
-    log_p = kernels.sinkhorn_log(scores, 1.0, 50, counts)
+    log_p = kernels.sinkhorn_log(scores, -1.0, 50, counts)
     rows = np.concatenate([log_p[t, : counts[t]] for t in range(B)])
     cols = np.r_[np.arange(n_labels), log_p.shape[2] - 1]
     return np.exp(rows[:, cols])
@@ -73,7 +83,7 @@ def run_demo(cfg: DemoConfig = DemoConfig()) -> dict[str, float]:
     out["per_frame_accuracy"] = float((per_point == truth).mean())
 
     t0 = time.perf_counter()
-    ids = kernels.build_tracklets(points, offsets, window=8, th_pos=0.1)
+    ids = kernels.build_tracklets(points, offsets, window=4, th_pos=0.06)
     labels, _ = kernels.tracklet_labels(ids, offsets, conf.astype(np.float32), q=1.0)
     out["tracklets_s"] = time.perf_counter() - t0
     out["tracklets"] = float(ids.max() + 1)

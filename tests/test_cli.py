@@ -1,0 +1,47 @@
+import pathlib
+import subprocess
+import sys
+
+from romo.cli import main
+from romo.demo import DemoConfig, run_demo
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def test_demo_figures(capsys):
+    figures = run_demo(DemoConfig(frames=120, seed=3))
+    assert figures["fk_ik_max_error_m"] < 1e-5  # FK(IK(J)) reproduces J (float32)
+    assert figures["tracklet_accuracy"] > figures["per_frame_accuracy"] - 0.02
+    assert figures["tracklet_accuracy"] > 0.9
+    assert "hybrid IK" in capsys.readouterr().out
+
+
+def test_cli_demo_and_bad_arguments(capsys):
+    assert main(["demo", "--frames", "30"]) == 0
+    assert main(["demo", "--frames", "0"]) == 2
+    assert "--frames must be >= 1" in capsys.readouterr().err
+
+
+def test_benchmark_script_prints_one_line_per_kernel():
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "bench_kernels.py"), "--quick", "--only", "fk", "lbs"],
+        check=True, capture_output=True, text=True, timeout=300,
+    ).stdout
+    lines = [line for line in out.splitlines() if line.startswith("kernel=")]
+    assert [line.split()[0] for line in lines] == ["kernel=fk", "kernel=lbs"]
+    for line in lines:
+        fields = dict(f.split("=", 1) for f in line.split())
+        assert float(fields["ref_s"]) > 0 and float(fields["romo_s"]) > 0
+        assert abs(float(fields["speedup"]) - float(fields["ref_s"]) / float(fields["romo_s"])) < 0.02 * float(fields["speedup"]) + 0.01
+
+
+def test_example_and_notebook_run():
+    subprocess.run([sys.executable, str(ROOT / "examples" / "kernels_tour.py")], check=True, capture_output=True, timeout=120)
+    import json
+
+    nb = json.loads((ROOT / "notebooks" / "kernels_tour.ipynb").read_text())
+    namespace: dict = {}
+    for cell in nb["cells"]:
+        if cell["cell_type"] == "code":
+            exec(compile("".join(cell["source"]), "notebook", "exec"), namespace)  # noqa: S102
+    assert namespace["ids"].max() > 0
