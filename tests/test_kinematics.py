@@ -231,3 +231,28 @@ def test_hybrid_ik_beats_naive_on_noisy_joints(rng):
 def test_bad_input_raises_value_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_zero_frames_and_single_joint(rng):
+    parents, offsets = random_skeleton(5, rng)
+    G, X = forward_kinematics(np.zeros((0, 5, 3, 3)), np.zeros((0, 3)), offsets, parents)
+    assert G.shape == (0, 5, 3, 3) and X.shape == (0, 5, 3)
+    R, t = inverse_kinematics(np.zeros((0, 5, 3)), np.zeros((0, 5, 2)), offsets, parents)
+    assert R.shape == (0, 5, 3, 3) and t.shape == (0, 3)
+    # A lone root: its orientation is unobservable from one position, so it stays the identity.
+    J = rng.normal(size=(3, 1, 3))
+    R, t = inverse_kinematics(J, np.tile([1.0, 0.0], (3, 1, 1)), np.zeros((1, 3)), np.array([-1]))
+    np.testing.assert_allclose(R, np.broadcast_to(np.eye(3), (3, 1, 3, 3)))
+    np.testing.assert_allclose(t, J[:, 0])
+
+
+def test_ik_is_frame_independent(rng):
+    # Shuffling frames shuffles the solution: nothing leaks across frames.
+    parents, offsets = random_skeleton(12, rng)
+    J = rng.normal(size=(8, 12, 3))
+    cs = rng.normal(size=(8, 12, 2))
+    perm = rng.permutation(8)
+    R, t = inverse_kinematics(J, cs, offsets, parents)
+    Rp, tp = inverse_kinematics(J[perm], cs[perm], offsets, parents)
+    np.testing.assert_allclose(Rp, R[perm], atol=1e-14)
+    np.testing.assert_allclose(tp, t[perm], atol=1e-14)

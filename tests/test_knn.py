@@ -122,3 +122,13 @@ def test_nan_in_padding_is_ignored(rng):
     x[0, 4:] = np.nan
     idx, d = knn_positions(x, 3, [4])
     assert np.isfinite(d[0, :4]).all() and (idx[0, 4:] == -1).all()
+
+
+def test_wide_features_and_empty_batch(rng):
+    x = rng.normal(size=(3, 40, 256)).astype(np.float32)
+    idx, d = knn_features(x, 10, [40, 17, 2])
+    check_against_naive(idx, d, x, 10, np.array([40, 17, 2]), 1e-5)
+    for fn in (knn_positions, knn_features):
+        idx, d = fn(np.zeros((0, 5, 3), np.float32), 4)
+        assert idx.shape == (0, 5, 4) and d.shape == (0, 5, 4)
+    assert edge_features(np.zeros((0, 5, 3), np.float32), np.zeros((0, 5, 4), np.int64)).shape == (0, 5, 4, 6)

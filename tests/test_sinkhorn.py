@@ -130,3 +130,10 @@ def test_bad_input_raises_value_error(kwargs, match):
     kwargs.setdefault("dustbin", 1.0)
     with pytest.raises(ValueError, match=match):
         sinkhorn_log(**kwargs)
+
+
+def test_empty_batch_and_single_entries():
+    assert sinkhorn_log(np.zeros((0, 4, 3), np.float32), 1.0, 10).shape == (0, 5, 4)
+    out = sinkhorn_log(np.zeros((1, 1, 1)), 0.0, 200)  # one point, one label, equal scores
+    np.testing.assert_allclose(np.exp(out[0]).sum(0), [1, 1], atol=1e-9)
+    np.testing.assert_allclose(np.exp(out[0]).sum(1), [1, 1], atol=1e-6)
