@@ -28,3 +28,14 @@ def shared_data():
             pytest.fail("shared data not found: set ROMO_SHARED_DATA or place it at ../shared/data")
         pytest.skip("shared data not found (ROMO_SHARED_DATA or ../shared/data)")
     return path
+
+
+@pytest.fixture(scope="module")
+def shared_data_module():
+    """shared_data for module-scoped fixtures."""
+    path = shared_data_dir()
+    if path is None:
+        if os.environ.get("CI"):
+            pytest.fail("shared data not found: set ROMO_SHARED_DATA or place it at ../shared/data")
+        pytest.skip("shared data not found (ROMO_SHARED_DATA or ../shared/data)")
+    return path

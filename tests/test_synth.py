@@ -1,0 +1,180 @@
+import numpy as np
+import pytest
+
+from romo.bodies import default_template
+from romo.io.bvh import read_bvh
+from romo.synth.corrupt import PROFILES, CorruptionProfile
+from romo.synth.motion import (
+    BANDAI_TO_SMPLH, Motion, combine, finger_joint_indices, manipnet_map, mirror, procedural_fingers, resample, retarget,
+)
+from romo.synth.occlusion import OcclusionStats, gap_lengths, occlusion_mask
+from romo.synth.rotations import matrix_to_quat, quat_to_matrix
+from romo.synth.takes import SynthTake, make_take
+
+
+@pytest.fixture(scope="module")
+def template():
+    return default_template()
+
+
+@pytest.fixture(scope="module")
+def stats(shared_data_module):
+    occ = shared_data_module / "occlusion"
+    return OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
+
+
+@pytest.fixture(scope="module")
+def walk(shared_data_module, template):
+    bvh = read_bvh(shared_data_module / "motion" / "bandai1" / "dataset-1_walk_normal_001.bvh")
+    return bvh, retarget(bvh, template.skeleton, BANDAI_TO_SMPLH)
+
+
+def angles_deg(a, b):
+    cos = (a * b).sum(-1) / np.linalg.norm(a, axis=-1) / np.linalg.norm(b, axis=-1)
+    return np.degrees(np.arccos(np.clip(cos, -1, 1)))
+
+
+def bone_direction_errors(bvh, motion, skeleton, joint_map):
+    """Max angle (degrees) between template and source bones whose two ends are mapped, over the take."""
+    _, X = skeleton.forward(motion.local_rot, motion.root_trans)
+    _, Xs = bvh.global_transforms()
+    out = {}
+    for k in range(1, skeleton.n_joints):
+        child, parent = skeleton.names[k], skeleton.names[skeleton.parents[k]]
+        if child in joint_map and parent in joint_map:
+            a = X[:, k] - X[:, skeleton.parents[k]]
+            b = Xs[:, bvh.index(joint_map[child])] - Xs[:, bvh.index(joint_map[parent])]
+            out[(parent, child)] = angles_deg(a, b).max()
+    return out
+
+
+@pytest.mark.shared_data
+def test_bandai_retarget_follows_the_source_bones(walk, template):
+    bvh, motion = walk
+    errors = bone_direction_errors(bvh, motion, template.skeleton, BANDAI_TO_SMPLH)
+    single = {k: v for k, v in errors.items() if len(template.skeleton.children(template.skeleton.index(k[0]))) == 1}
+    assert len(single) >= 12 and max(single.values()) < 0.1  # one child: the swing matches exactly (float32)
+    assert max(errors.values()) < 8.0  # several children: a Kabsch fit of two rigs' rest shapes
+    # Plausible: the feet go below the pelvis, the head above it.
+    _, X = template.skeleton.forward(motion.local_rot, motion.root_trans)
+    assert (X[:, template.skeleton.index("head"), 2] > X[:, 0, 2]).all()
+    assert (X[:, template.skeleton.index("left_ankle"), 2] < X[:, 0, 2] - 0.5).all()
+
+
+@pytest.mark.shared_data
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_manipnet_retarget_follows_the_source_fingers(shared_data_module, template, side):
+    bvh = read_bvh(shared_data_module / "motion" / "manipnet_hands" / f"mug1_{side}Hand.bvh", unit="m")
+    motion = retarget(bvh, template.skeleton, manipnet_map(side))
+    errors = bone_direction_errors(bvh, motion, template.skeleton, manipnet_map(side))
+    fingers = {k: v for k, v in errors.items() if "wrist" not in k[0]}
+    assert len(fingers) == 10 and max(fingers.values()) < 0.1
+    # No spurious twist: finger joints turn by a physiological amount on average.
+    idx = finger_joint_indices(template.skeleton, side)
+    R = motion.local_rot[:, idx]
+    angle = np.degrees(np.arccos(np.clip((np.trace(R, axis1=2, axis2=3) - 1) / 2, -1, 1)))
+    assert angle.mean() < 60
+
+
+def test_resample_and_slerp(rng):
+    R = np.stack([np.eye(3)] * 2)[None].repeat(5, 0).astype(np.float32)
+    angles = np.linspace(0, 1.0, 5)
+    R[:, 1] = np.stack([[[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]] for a in angles])
+    m = Motion(R, np.c_[angles, angles, angles].astype(np.float32), 30.0)
+    up = resample(m, 60.0)
+    assert up.n_frames == 9 and up.rate == 60.0
+    got = np.arctan2(up.local_rot[:, 1, 1, 0], up.local_rot[:, 1, 0, 0])
+    np.testing.assert_allclose(got, np.linspace(0, 1.0, 9), atol=1e-6)
+    np.testing.assert_allclose(up.root_trans[:, 0], np.linspace(0, 1.0, 9), atol=1e-6)
+    fast = resample(m, 30.0, speed=2.0)
+    assert fast.n_frames == 3
+    q = matrix_to_quat(R[:, 1])
+    np.testing.assert_allclose(quat_to_matrix(q), R[:, 1], atol=1e-6)
+
+
+@pytest.mark.shared_data
+def test_mirror_is_an_involution_and_swaps_sides(walk, template):
+    _, motion = walk
+    twice = mirror(mirror(motion, template.skeleton), template.skeleton)
+    np.testing.assert_allclose(twice.local_rot, motion.local_rot, atol=1e-6)
+    _, X = template.skeleton.forward(motion.local_rot, motion.root_trans)
+    _, Xm = template.skeleton.forward(*(lambda m: (m.local_rot, m.root_trans))(mirror(motion, template.skeleton)))
+    li, ri = template.skeleton.index("left_wrist"), template.skeleton.index("right_wrist")
+    np.testing.assert_allclose(Xm[:, li] * [-1, 1, 1], X[:, ri], atol=1e-4)
+
+
+def test_procedural_fingers_and_combine(template, rng):
+    sk = template.skeleton
+    f = procedural_fingers(sk, 240, 120.0, rng)
+    assert f.shape == (240, 30, 3, 3)
+    np.testing.assert_allclose(f @ np.swapaxes(f, -1, -2), np.broadcast_to(np.eye(3), f.shape), atol=1e-5)
+    angle = np.degrees(np.arccos(np.clip((np.trace(f, axis1=2, axis2=3) - 1) / 2, -1, 1)))
+    assert angle.max() <= 101 and angle.std() > 5  # within the flexion limits, and moving
+    assert np.abs(np.diff(angle, axis=0)).max() < 10  # smooth at 120 Hz
+    body = Motion(np.tile(np.eye(3, dtype=np.float32), (100, sk.n_joints, 1, 1)), np.zeros((100, 3), np.float32), 120.0)
+    hands = Motion(body.local_rot.copy(), body.root_trans, 120.0)
+    hands.local_rot[:, 22:] = f[:100]
+    both = combine(body, sk, left=hands, right=hands, rng=rng)
+    assert not np.allclose(both.local_rot[:, 22:37], np.eye(3)) and np.allclose(both.local_rot[:, :22], np.eye(3))
+
+
+def test_occlusion_follows_the_real_statistics(stats, rng, tmp_path):
+    body, hands = stats
+    for st, target in ((body, 0.005), (hands, 0.06), (body, 0.15)):
+        mask = occlusion_mask(st, 1_000_000, target, rng)
+        assert abs(mask.mean() - target) < 0.1 * target  # within 10 % (relative) of the target
+    # Gap lengths: close to the real histogram (total variation over 1..30 frames, pooled).
+    mask = occlusion_mask(hands, 200_000, None, rng)
+    sim = np.bincount(gap_lengths(mask), minlength=1000)[1:31].astype(float)
+    real = hands.gap_hist.sum(0)[1:31]
+    tv = 0.5 * np.abs(sim / sim.sum() - real / real.sum()).sum()
+    assert tv < 0.1
+    np.savez(tmp_path / "x.npz", gap_arr=np.zeros((2, 5)))
+    with pytest.raises(ValueError, match="occlusion statistics"):
+        OcclusionStats.from_npz(tmp_path / "x.npz")
+    (tmp_path / "y.npz").write_text("not a zip")
+    with pytest.raises(ValueError):
+        OcclusionStats.from_npz(tmp_path / "y.npz")
+
+
+@pytest.mark.shared_data
+def test_synthetic_take(walk, template, stats, tmp_path):
+    _, motion = walk
+    motion = resample(motion, 120.0)
+    take = make_take(template, motion, "production", seed=3, body_stats=stats[0], hand_stats=stats[1])
+    T, N = take.n_frames, 73
+    assert take.markers.shape == (T, N, 3) and take.joints.shape == (T, 52, 3) and take.offsets[-1] == len(take.points)
+    # Each visible marker appears exactly once per frame, with its true label.
+    for t in (0, T // 2, T - 1):
+        pts = take.points[take.offsets[t]:take.offsets[t + 1]]
+        lab = take.labels[take.offsets[t]:take.offsets[t + 1]]
+        real = lab >= 0
+        assert sorted(lab[real]) == list(np.nonzero(take.visible[t])[0])
+        np.testing.assert_allclose(pts[real], take.labeled[t, lab[real]], atol=1e-6)
+        assert np.isnan(take.labeled[t, ~take.visible[t]]).all()
+    assert np.abs(take.labeled - take.markers)[take.visible].max() <= PROFILES["production"].jitter + 1e-6
+    ghosts = take.ghosts_per_frame()
+    expected = PROFILES["production"].duplicate_rate + PROFILES["production"].reflection_rate + PROFILES["production"].static_ghosts
+    assert abs(ghosts.mean() - expected) < 1.5 and ghosts.std() > 0  # counts vary per frame
+    assert np.percentile(take.markers[..., 2].min(1), 2) == pytest.approx(0.01, abs=1e-4)  # on the floor
+    # Same seed, same bytes; another seed, another take.
+    again = make_take(template, motion, "production", seed=3, body_stats=stats[0], hand_stats=stats[1])
+    assert all(np.array_equal(getattr(take, k), getattr(again, k), equal_nan=True) for k in ("points", "labels", "markers", "labeled"))
+    other = make_take(template, motion, "production", seed=4, body_stats=stats[0], hand_stats=stats[1])
+    assert not np.array_equal(take.points, other.points)
+    path = tmp_path / "take.npz"
+    take.save(path)
+    back = SynthTake.load(path)
+    assert np.array_equal(back.points, take.points) and back.marker_names == take.marker_names and back.rate == take.rate
+
+
+def test_clean_profile_and_bad_profiles(template):
+    motion = Motion(np.tile(np.eye(3, dtype=np.float32), (10, 52, 1, 1)), np.zeros((10, 3), np.float32), 120.0)
+    take = make_take(template, motion, "clean", seed=0, sample_actor=False)
+    assert take.visible.all() and (take.labels >= 0).all() and len(take.points) == 10 * 73
+    with pytest.raises(ValueError, match="body_stats"):
+        make_take(template, motion, "production")
+    with pytest.raises(ValueError, match="profile"):
+        make_take(template, motion, "nope")
+    with pytest.raises(ValueError, match="jitter"):
+        CorruptionProfile(jitter=-1)
