@@ -222,7 +222,7 @@ def write_bvh(path: str | os.PathLike, names, parents, offsets, local_rot, root_
         for c in children[k]:
             emit(c, depth + 1)
         if not children[k]:
-            lines += [f"{pad}  End Site", pad + "  {", f"{pad}    OFFSET 0.000000 0.000000 0.000000", pad + "  }"]
+            lines.extend([f"{pad}  End Site", pad + "  {", f"{pad}    OFFSET 0.000000 0.000000 0.000000", pad + "  }"])
         lines.append(pad + "}")
 
     emit(0, 0)

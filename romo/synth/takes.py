@@ -111,7 +111,9 @@ def make_take(template: BodyTemplate, motion: Motion, corruption="production", s
         root_trans[:, 2] += lift
         J = J + np.array([0, 0, lift], np.float32)
         markers = markers + np.array([0, 0, lift], np.float32)
-    markers = markers + np.einsum("tij,tnj->tni", Ryaw, slip_offsets(T, N, prof.slip_events, rng)).astype(np.float32)
+    slip = slip_offsets(T, N, prof.slip_events, rng)
+    if slip.any():  # slips happen on the body, so they turn with it
+        markers = markers + np.einsum("tij,tnj->tni", Ryaw, slip).astype(np.float32)
 
     occluded = np.zeros((T, N), bool)
     for part_ids, rate, stats, what in (((0,), prof.body_occlusion, body_stats, "body"), ((1, 2), prof.hand_occlusion, hand_stats, "hand")):
@@ -163,8 +165,8 @@ def _raw_cloud(observed, visible, joints, prof: CorruptionProfile, rng):
     frame = np.concatenate([t_idx, g_t])
     pts = np.concatenate([observed[t_idx, m_idx], g_pts])
     lab = np.concatenate([m_idx, np.full(len(g_t), -1)]).astype(np.int32)
-    # Shuffle within frames: sort by (frame, random key).
-    order = np.lexsort((rng.random(len(frame)), frame))
+    # Shuffle within frames: one sort by frame + a random fraction.
+    order = np.argsort(frame + rng.random(len(frame)))
     counts = np.bincount(frame, minlength=T)
     offsets = np.r_[0, np.cumsum(counts)].astype(np.int64)
     return pts[order].astype(np.float32), lab[order], offsets

@@ -1,0 +1,118 @@
+import os
+
+import numpy as np
+import pytest
+
+from romo.bodies import default_template
+from romo.io.bvh import euler_to_matrix, matrix_to_euler, read_bvh, write_bvh
+from romo.io.c3d import read_c3d, write_c3d
+from romo.io.trc import write_trc
+from reference import random_rotations
+
+BROKEN = {"others__Empty.c3d", "others__badParameterOffset.c3d", "c3d.org__sample18__bad_parameter_section.c3d", "others__mocap36.c3d"}
+
+
+@pytest.mark.parametrize("order", ["ZXY", "XYZ", "YXZ", "ZYX", "XZY", "YZX"])
+def test_euler_round_trip(rng, order):
+    a = rng.uniform(-85, 85, (200, 3))
+    R = euler_to_matrix(a, order)
+    np.testing.assert_allclose(matrix_to_euler(R, order), a, atol=1e-9)
+    # R = R_first @ R_second @ R_third, applied to column vectors
+    first = euler_to_matrix(np.c_[a[:, 0], 0 * a[:, :2]], order)
+    np.testing.assert_allclose(first[:, "XYZ".index(order[0]), "XYZ".index(order[0])], 1, atol=1e-12)
+
+
+@pytest.mark.shared_data
+def test_bvh_round_trip(shared_data, tmp_path, rng):
+    sk = default_template().skeleton
+    R = random_rotations((20, sk.n_joints), rng)
+    trans = rng.normal(size=(20, 3))
+    path = tmp_path / "out.bvh"
+    write_bvh(path, sk.names, sk.parents, sk.offsets, R, trans, rate=120.0)
+    back = read_bvh(path, unit="cm")
+    order = [back.index(n) for n in sk.names]  # the file lists joints depth first
+    assert sorted(back.names) == sorted(sk.names) and back.rate == 120.0
+    assert [back.names[back.parents[i]] if back.parents[i] >= 0 else None for i in order] == [
+        sk.names[p] if p >= 0 else None for p in sk.parents]
+    np.testing.assert_allclose(back.local_rot[:, order], R, atol=1e-4)
+    np.testing.assert_allclose(back.offsets[order][1:], sk.offsets[1:], atol=1e-4)
+    G, X = back.global_transforms()
+    _, X_ref = sk.forward(R, trans)
+    np.testing.assert_allclose(X[:, order], X_ref, atol=1e-4)
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+@pytest.mark.shared_data
+def test_bvh_reads_both_rigs(shared_data):
+    body = read_bvh(shared_data / "motion" / "bandai1" / "dataset-1_bow_active_001.bvh")
+    assert len(body.names) == 22 and body.rate == 30.0 and all(len(c) == 6 for c in body.channels)
+    _, X = body.global_transforms()
+    assert 1.2 < X[0, body.index("Head"), 2] < 2.0  # Z up, metres
+    hand = read_bvh(shared_data / "motion" / "manipnet_hands" / "cup1_leftHand.bvh", unit="m")
+    assert hand.names[0] == "WRIST" and hand.rate == 120.0 and len(hand.channels[1]) == 3
+
+
+def test_bvh_errors(tmp_path):
+    (tmp_path / "a.bvh").write_text("HELLO")
+    with pytest.raises(ValueError, match="not a BVH"):
+        read_bvh(tmp_path / "a.bvh")
+    (tmp_path / "b.bvh").write_text("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\n}\nMOTION\nFrames: 2\nFrame Time: 0.1\n0 0 0\n")
+    with pytest.raises(ValueError, match="MOTION holds"):
+        read_bvh(tmp_path / "b.bvh")
+    with pytest.raises(ValueError, match="unit"):
+        read_bvh(tmp_path / "b.bvh", unit="furlong")
+
+
+@pytest.mark.shared_data
+def test_every_shared_c3d_loads_or_fails_clearly(shared_data):
+    files = sorted((shared_data / "c3d").glob("*/*"))
+    assert len(files) >= 20
+    for f in files:
+        before = os.stat(f).st_mtime_ns
+        if f.name in BROKEN:
+            with pytest.raises(ValueError, match=str(f.name)):
+                read_c3d(f)
+        else:
+            cap = read_c3d(f)
+            assert cap.markers.dtype == np.float32 and cap.markers.shape[:1] == cap.unlabeled.shape[:1]
+            finite = cap.markers[np.isfinite(cap.markers)]
+            assert finite.size == 0 or np.abs(finite).max() < 20  # metres, not millimetres
+        assert os.stat(f).st_mtime_ns == before  # never modified
+
+
+@pytest.mark.shared_data
+def test_c3d_details(shared_data):
+    pig = read_c3d(shared_data / "c3d" / "formats" / "PiG__PiG_Motion-FlatFoot-Hole.c3d")
+    assert not any(n.endswith(("Angles", "Force", "Moment", "Power")) for n in pig.marker_names)  # model outputs left out
+    sub = read_c3d(shared_data / "c3d" / "formats" / "others__shd01.c3d")
+    assert "AbcdeFghijk" in sub.subjects and not any(":" in n for n in sub.marker_names)
+    sgi = read_c3d(shared_data / "c3d" / "formats" / "c3d.org__sample01__Eb015si.c3d")  # big-endian: the fallback
+    pc = read_c3d(shared_data / "c3d" / "formats" / "c3d.org__sample01__Eb015pi.c3d")
+    np.testing.assert_allclose(sgi.markers, pc.markers, atol=1e-4, equal_nan=True)
+    raw = read_c3d(shared_data / "c3d" / "raw" / "S01_Pronetokneel01_mksrem.c3d")
+    assert raw.rate == 240.0 and len(raw.marker_names) == 0 and raw.unlabeled.shape[1] == 76
+    pts, off = raw.raw_cloud()
+    assert off[-1] == len(pts) and np.isfinite(pts).all() and len(off) == raw.n_frames + 1
+
+
+def test_c3d_write_read_back(tmp_path, rng):
+    T, N = 30, 300  # more than 255 points: labels go on in LABELS2
+    names = [f"M{i:03d}" for i in range(N)]
+    markers = rng.normal(size=(T, N, 3)).astype(np.float32)
+    markers[rng.random((T, N)) < 0.1] = np.nan
+    path = tmp_path / "take.c3d"
+    write_c3d(path, names, markers, 120.0)
+    back = read_c3d(path)
+    assert back.marker_names == tuple(names) and back.rate == 120.0
+    np.testing.assert_allclose(back.markers, markers, atol=1e-5, equal_nan=True)
+    with pytest.raises(ValueError, match="markers"):
+        write_c3d(path, names[:3], markers, 120.0)
+
+
+def test_trc(tmp_path):
+    markers = np.array([[[0.1, 0.2, 0.3], [np.nan] * 3]])
+    write_trc(tmp_path / "a.trc", ["A", "B"], markers, 100.0)
+    lines = (tmp_path / "a.trc").read_text().splitlines()
+    assert lines[0].startswith("PathFileType\t4") and lines[2].split("\t")[:5] == ["100", "100", "1", "2", "mm"]
+    assert lines[3].split("\t")[2] == "A" and lines[6].split("\t")[2:5] == ["100.00000", "200.00000", "300.00000"]
+    assert lines[6].split("\t")[5:] == ["", "", ""]
