@@ -12,6 +12,58 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _synth(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from romo.bodies import BodyTemplate, default_template
+    from romo.data import occlusion_stats_dir
+    from romo.io.bvh import read_bvh
+    from romo.synth import OcclusionStats, make_take
+    from romo.synth.motion import BANDAI_TO_SMPLH, Motion, combine, manipnet_map, procedural_fingers, resample, retarget
+
+    template = BodyTemplate.load(args.template) if args.template else default_template()
+    sk = template.skeleton
+    if args.body.endswith(".npz"):
+        from romo.io.amass import read_amass
+
+        body = read_amass(args.body, sk)
+    else:
+        body = retarget(read_bvh(args.body, unit=args.body_unit), sk, BANDAI_TO_SMPLH)
+    body = resample(body, args.rate, args.speed)
+    if args.frames:
+        loop = np.arange(args.frames) % body.n_frames
+        body = Motion(body.local_rot[loop], body.root_trans[loop], body.rate)
+    rng = np.random.default_rng(args.seed)
+    hands = {}
+    for side in ("left", "right"):
+        path = getattr(args, f"{side}_hand")
+        if path:
+            hands[side] = retarget(read_bvh(path, unit="m"), sk, manipnet_map(side))
+    if hands:
+        body = combine(body, sk, hands.get("left"), hands.get("right"), rng)
+    else:
+        rot = body.local_rot.copy()
+        rot[:, 22:] = procedural_fingers(sk, body.n_frames, body.rate, rng)
+        body = Motion(rot, body.root_trans, body.rate)
+    stats = (None, None)
+    if args.profile != "clean":
+        occ = occlusion_stats_dir(args.occlusion)
+        stats = OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
+    take = make_take(template, body, args.profile, seed=args.seed, body_stats=stats[0], hand_stats=stats[1])
+    take.save(args.output)
+    print(f"{args.output}: {take.n_frames} frames at {take.rate:g} Hz, {len(take.points)} points, "
+          f"{100 * (1 - take.visible.mean()):.2f}% markers missing, {take.ghosts_per_frame().mean():.2f} ghosts per frame")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    from romo.info import summarise
+
+    for path in args.files:
+        print(summarise(path))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="romo", description="Label and solve raw optical motion capture.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -19,15 +71,39 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--frames", type=int, default=600, help="frames in the synthetic take (default 600)")
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_demo)
+
+    synth = sub.add_parser("synth", help="make a synthetic take (ground truth + raw point cloud) from real motion")
+    synth.add_argument("--body", required=True, help="body motion: a BVH of the Bandai rig, or an AMASS .npz")
+    synth.add_argument("--body-unit", default="cm", help="unit of the body BVH (default cm)")
+    synth.add_argument("--left-hand", help="ManipNet left-hand BVH (default: procedural fingers)")
+    synth.add_argument("--right-hand", help="ManipNet right-hand BVH (default: procedural fingers)")
+    synth.add_argument("--template", help="template .npz (default: the built-in one)")
+    synth.add_argument("--profile", default="production", choices=["production", "grab", "clean"])
+    synth.add_argument("--occlusion", help="folder with front_waist.npz and ten_finger.npz (default: $ROMO_SHARED_DATA/occlusion)")
+    synth.add_argument("--rate", type=float, default=120.0, help="output frame rate, Hz (default 120)")
+    synth.add_argument("--speed", type=float, default=1.0, help="play the motion this much faster")
+    synth.add_argument("--frames", type=int, help="loop or cut the motion to this many frames")
+    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("-o", "--output", required=True, help="the take to write (.npz)")
+    synth.set_defaults(func=_synth)
+
+    info = sub.add_parser("info", help="summarise takes and captures (.npz take, .c3d, .bvh)")
+    info.add_argument("files", nargs="+")
+    info.set_defaults(func=_info)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "frames", 1) < 1:
+    frames = getattr(args, "frames", None)
+    if frames is not None and frames < 1:
         print("romo: --frames must be >= 1", file=sys.stderr)
         return 2
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (ValueError, OSError, ImportError) as e:  # bad input: say what, no traceback
+        print(f"romo {args.command}: {e}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -45,3 +45,25 @@ def test_example_and_notebook_run():
         if cell["cell_type"] == "code":
             exec(compile("".join(cell["source"]), "notebook", "exec"), namespace)  # noqa: S102
     assert namespace["ids"].max() > 0
+
+
+def test_cli_synth_and_info(shared_data, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ROMO_SHARED_DATA", str(shared_data))
+    out = tmp_path / "take.npz"
+    body = shared_data / "motion" / "bandai1" / "dataset-1_bow_normal_001.bvh"
+    hand = shared_data / "motion" / "manipnet_hands" / "mug1_rightHand.bvh"
+    assert main(["synth", "--body", str(body), "--right-hand", str(hand), "--frames", "300", "--seed", "2", "-o", str(out)]) == 0
+    from romo.synth import SynthTake
+
+    take = SynthTake.load(out)
+    assert take.n_frames == 300 and take.rate == 120.0
+    assert main(["info", str(out), str(shared_data / "c3d" / "raw" / "KneeltoProne01.c3d"), str(body)]) == 0
+    text = capsys.readouterr().out
+    assert "300 frames at 120 Hz" in text and "62 labeled markers" in text and "22 joints" in text
+    assert main(["info", str(shared_data / "c3d" / "formats" / "others__Empty.c3d")]) == 1
+    assert "not a C3D file" in capsys.readouterr().err
+    monkeypatch.setenv("ROMO_SHARED_DATA", str(tmp_path / "nowhere"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["synth", "--body", str(body), "-o", str(tmp_path / "x.npz")]) == 1
+    assert "occlusion statistics not found" in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()

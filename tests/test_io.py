@@ -3,7 +3,7 @@ import os
 import numpy as np
 import pytest
 
-from romo.bodies import default_template
+from romo.bodies import Skeleton, default_template
 from romo.io.bvh import euler_to_matrix, matrix_to_euler, read_bvh, write_bvh
 from romo.io.c3d import read_c3d, write_c3d
 from romo.io.trc import write_trc
@@ -116,3 +116,26 @@ def test_trc(tmp_path):
     assert lines[0].startswith("PathFileType\t4") and lines[2].split("\t")[:5] == ["100", "100", "1", "2", "mm"]
     assert lines[3].split("\t")[2] == "A" and lines[6].split("\t")[2:5] == ["100.00000", "200.00000", "300.00000"]
     assert lines[6].split("\t")[5:] == ["", "", ""]
+
+
+@pytest.mark.shared_data
+def test_amass_onto_the_default_skeleton(shared_data):
+    from romo.io.amass import read_amass
+
+    sk = default_template().skeleton
+    path = shared_data / "amass" / "hbp_amass_sample.npz"
+    motion = read_amass(path, sk)
+    assert motion.n_frames == 500 and motion.rate == 120.0
+    _, X = sk.forward(motion.local_rot, motion.root_trans)
+    with np.load(path, allow_pickle=True) as f:
+        labels, markers = [str(s) for s in f["labels"]], f["markers"]
+
+    def distance(joint, names):  # joint to the centre of the real markers around it, metres
+        centre = markers[:, [labels.index(n) for n in names]].mean(1)
+        return np.linalg.norm(X[:, sk.index(joint)] - centre, axis=1).mean()
+
+    assert distance("pelvis", ["LFWT", "RFWT", "LBWT", "RBWT"]) < 0.1
+    assert distance("head", ["LFHD", "RFHD", "LBHD", "RBHD"]) < 0.1
+    assert distance("left_ankle", ["LANK"]) < 0.12
+    with pytest.raises(ValueError, match="52-joint"):
+        read_amass(path, Skeleton.from_rest_joints(["a", "b"], [-1, 0], np.eye(2, 3)))
