@@ -139,3 +139,21 @@ def test_amass_onto_the_default_skeleton(shared_data):
     assert distance("left_ankle", ["LANK"]) < 0.12
     with pytest.raises(ValueError, match="52-joint"):
         read_amass(path, Skeleton.from_rest_joints(["a", "b"], [-1, 0], np.eye(2, 3)))
+
+
+def test_missing_c3d_extra_names_it(monkeypatch, tmp_path):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_c3d(name, *args, **kwargs):
+        if name in ("c3d", "ezc3d"):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_c3d)
+    (tmp_path / "x.c3d").write_bytes(b"\0" * 1024)
+    with pytest.raises(ImportError, match=r"romo\[c3d\]"):
+        read_c3d(tmp_path / "x.c3d")
+    with pytest.raises(ImportError, match=r"romo\[c3d\]"):
+        write_c3d(tmp_path / "y.c3d", ["a"], np.zeros((1, 1, 3)), 100.0)

@@ -178,3 +178,49 @@ def test_clean_profile_and_bad_profiles(template):
         make_take(template, motion, "nope")
     with pytest.raises(ValueError, match="jitter"):
         CorruptionProfile(jitter=-1)
+
+
+def still_motion(T):
+    return Motion(np.tile(np.eye(3, dtype=np.float32), (T, 52, 1, 1)), np.zeros((T, 3), np.float32), 120.0)
+
+
+def test_ghost_counts_as_configured(template):
+    prof = CorruptionProfile(body_occlusion=0, hand_occlusion=0, jitter=0, duplicate_rate=1.5, reflection_rate=0.7,
+                             static_ghosts=3, slip_events=0, rotate="none", volume=0)
+    take = make_take(template, still_motion(20000), prof, seed=1, sample_actor=False)
+    g = take.ghosts_per_frame()
+    assert abs(g.mean() - (1.5 + 0.7 + 3)) < 0.05 * (1.5 + 0.7 + 3) and g.std() > 0.5
+    # Near-duplicates sit 1-3 cm from a marker; every ghost is off every marker by at least 1 cm minus rounding.
+    t = 100
+    pts = take.points[take.offsets[t]:take.offsets[t + 1]]
+    ghosts = pts[take.labels[take.offsets[t]:take.offsets[t + 1]] < 0]
+    d = np.linalg.norm(ghosts[:, None] - take.markers[t][None], axis=-1).min(1)
+    assert (d > 0.0099).all() or len(ghosts) == 3
+
+
+def test_jitter_swaps_and_per_frame_rotation(template):
+    prof = CorruptionProfile(body_occlusion=0, hand_occlusion=0, duplicate_rate=0, reflection_rate=0, static_ghosts=0,
+                             slip_events=0, swap_events=20.0, rotate="frame", volume=1.0).with_jitter("1cm")
+    take = make_take(template, still_motion(2000), prof, seed=2, sample_actor=False)
+    err = np.abs(take.labeled - take.markers)
+    swapped = (err > 0.01 + 1e-6).any(-1)  # more than the jitter allows: another marker's trajectory
+    assert swapped.any() and swapped.mean() < 0.2
+    assert err[~swapped].max() > 0.009  # uniform +-1 cm jitter everywhere else
+    # Per-frame yaw: the pelvis heading changes from frame to frame.
+    heading = np.arctan2(take.local_rot[:, 0, 1, 0], take.local_rot[:, 0, 0, 0])
+    assert np.std(np.diff(heading)) > 0.5
+    with pytest.raises(ValueError, match="jitter level"):
+        prof.with_jitter("3cm")
+
+
+@pytest.mark.shared_data
+def test_random_full_body_motion(walk, template, shared_data_module):
+    from romo.synth.motion import random_full_body_motion
+
+    _, body = walk
+    hand = retarget(read_bvh(shared_data_module / "motion/manipnet_hands/cup1_leftHand.bvh", unit="m"), template.skeleton, manipnet_map("left"))
+    rng = np.random.default_rng(0)
+    m = random_full_body_motion(template.skeleton, [body], {"left": [hand]}, rng)
+    assert m.rate == 120.0 and 0.75 * body.n_frames * 4 < m.n_frames < 1.3 * body.n_frames * 4
+    left, right = finger_joint_indices(template.skeleton, "left"), finger_joint_indices(template.skeleton, "right")
+    assert not np.allclose(m.local_rot[:, left], np.eye(3), atol=1e-3) and not np.allclose(m.local_rot[:, right], np.eye(3), atol=1e-3)

@@ -265,3 +265,28 @@ def procedural_fingers(skeleton: Skeleton, n_frames: int, rate: float, rng: np.r
                     R = kernels.twist_rotation(np.array([0.0, 0.0, 1.0]), np.stack([np.cos(spread), np.sin(spread)], -1)) @ R
                 out[:, 15 * h + 3 * f + seg] = R
     return out.astype(np.float32)
+
+
+def random_full_body_motion(skeleton: Skeleton, bodies: list[Motion], hands: dict[str, list[Motion]],
+                            rng: np.random.Generator, rate: float = 120.0, speed_range=(0.8, 1.25),
+                            mirror_p: float = 0.5) -> Motion:
+    """One training motion: a random body take (mirrored with probability `mirror_p`, played at a
+    random speed in `speed_range`, resampled to `rate`) with random hand takes for its fingers
+    (hands[side] lists retargeted hand motions; an empty list means procedural fingers)."""
+    if not bodies:
+        raise ValueError("random_full_body_motion: no body motions to draw from")
+    body = bodies[int(rng.integers(len(bodies)))]
+    if rng.random() < mirror_p:
+        body = mirror(body, skeleton)
+    body = resample(body, rate, float(rng.uniform(*speed_range)))
+    picked = {s: (hands.get(s) or [None])[int(rng.integers(len(hands.get(s) or [None])))] for s in ("left", "right")}
+    out = combine(body, skeleton, picked["left"], picked["right"], rng)
+    missing = [s for s in ("left", "right") if picked[s] is None]
+    if missing:
+        rot = out.local_rot.copy()
+        fingers = procedural_fingers(skeleton, out.n_frames, out.rate, rng)
+        for h, side in enumerate(("left", "right")):
+            if side in missing:
+                rot[:, finger_joint_indices(skeleton, side)] = fingers[:, 15 * h: 15 * h + 15]
+        out = Motion(rot, out.root_trans, out.rate)
+    return out
