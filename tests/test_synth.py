@@ -164,6 +164,8 @@ def test_synthetic_take(walk, template, stats, tmp_path):
     assert not np.array_equal(take.points, other.points)
     path = tmp_path / "take.npz"
     take.save(path)
+    again.save(tmp_path / "again.npz")
+    assert path.read_bytes() == (tmp_path / "again.npz").read_bytes()  # same seed, same bytes
     back = SynthTake.load(path)
     assert np.array_equal(back.points, take.points) and back.marker_names == take.marker_names and back.rate == take.rate
 
