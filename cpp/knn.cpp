@@ -3,18 +3,12 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <limits>
-#include <nanoflann.hpp>
+#include "nanoflann_compat.h"
 #include <numeric>
 #include <vector>
 
 namespace romo {
 namespace {
-
-#if NANOFLANN_VERSION >= 0x150
-using SearchParams = nanoflann::SearchParameters;
-#else
-using SearchParams = nanoflann::SearchParams;
-#endif
 
 // nanoflann view of one frame's (m, 3) points.
 template <class T>

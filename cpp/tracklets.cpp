@@ -4,18 +4,12 @@
 #include <cmath>
 #include <cstring>
 #include <memory>
-#include <nanoflann.hpp>
+#include "nanoflann_compat.h"
 #include <numeric>
 #include <array>
 
 namespace romo {
 namespace {
-
-#if NANOFLANN_VERSION >= 0x150
-using SearchParams = nanoflann::SearchParameters;
-#else
-using SearchParams = nanoflann::SearchParams;
-#endif
 
 // The valid points of one frame, compacted for nanoflann.
 struct FramePoints {

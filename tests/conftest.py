@@ -20,22 +20,22 @@ def shared_data_dir() -> pathlib.Path | None:
     return path if path.is_dir() else None
 
 
-@pytest.fixture
-def shared_data():
+def _require_shared_data():
+    """The shared data folder; in CI its absence fails the test, elsewhere it skips it."""
     path = shared_data_dir()
     if path is None:
         if os.environ.get("CI"):
             pytest.fail("shared data not found: set ROMO_SHARED_DATA or place it at ../shared/data")
         pytest.skip("shared data not found (ROMO_SHARED_DATA or ../shared/data)")
     return path
+
+
+@pytest.fixture
+def shared_data():
+    return _require_shared_data()
 
 
 @pytest.fixture(scope="module")
 def shared_data_module():
     """shared_data for module-scoped fixtures."""
-    path = shared_data_dir()
-    if path is None:
-        if os.environ.get("CI"):
-            pytest.fail("shared data not found: set ROMO_SHARED_DATA or place it at ../shared/data")
-        pytest.skip("shared data not found (ROMO_SHARED_DATA or ../shared/data)")
-    return path
+    return _require_shared_data()
