@@ -1,0 +1,96 @@
+"""Point-cloud layers for the labeling networks (torch).
+
+Point sets are padded batches: features (B, n, d) with a validity mask (B, n)
+bool (True = a real point). Every layer is permutation equivariant over the
+valid points and ignores padding: a padded row never changes a valid one.
+"""
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+def knn_indices(x: torch.Tensor, mask: torch.Tensor, k: int) -> torch.Tensor:
+    """(B, n, k) indices of each point's k nearest valid points in feature space, itself
+    included, by squared distance; where a frame has fewer than k valid points the
+    farthest found repeats (the rule of romo.kernels.knn_features). Padding rows get
+    their own index (harmless: their outputs are masked)."""
+    B, n, _ = x.shape
+    with torch.no_grad():
+        d2 = torch.cdist(x, x).pow(2)
+        d2 = d2.masked_fill(~mask[:, None, :], float("inf"))
+        kk = min(k, n)
+        dist, idx = d2.topk(kk, dim=-1, largest=False)
+        # Slots past a frame's valid count (inf distance) repeat the last finite neighbour.
+        count = mask.sum(1).clamp(min=1)[:, None, None]
+        slot = torch.arange(kk, device=x.device)[None, None, :]
+        last = idx.gather(-1, (count - 1).clamp(max=kk - 1).expand(B, n, 1))
+        idx = torch.where(slot < count, idx, last)
+        if kk < k:
+            idx = torch.cat([idx, idx[..., -1:].expand(B, n, k - kk)], -1)
+        self_idx = torch.arange(n, device=x.device)[None, :, None].expand(B, n, k)
+        idx = torch.where(mask[..., None], idx, self_idx)
+    return idx
+
+
+class EdgeConv(nn.Module):
+    """Local aggregation (DGCNN Eq. 7): h([x_i, x_j - x_i]) max-pooled over the k nearest
+    neighbours j of point i in feature space. (B, n, d_in) -> (B, n, d_out)."""
+
+    def __init__(self, d_in: int, d_out: int, k: int = 16):
+        super().__init__()
+        self.k = k
+        self.mlp = nn.Sequential(nn.Linear(2 * d_in, d_out), nn.LayerNorm(d_out), nn.GELU(), nn.Linear(d_out, d_out))
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        B, n, d = x.shape
+        idx = knn_indices(x, mask, self.k)  # (B, n, k)
+        nbr = torch.gather(x[:, None].expand(B, n, n, d), 2, idx[..., None].expand(B, n, self.k, d))
+        xi = x[:, :, None].expand_as(nbr)
+        h = self.mlp(torch.cat([xi, nbr - xi], -1)).amax(2)
+        return h * mask[..., None]
+
+
+class SelfAttentionBlock(nn.Module):
+    """Global self-attention over the valid points with a feed-forward layer (pre-norm,
+    residual). (B, n, d) -> (B, n, d)."""
+
+    def __init__(self, d: int, heads: int = 4):
+        super().__init__()
+        self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
+        self.attn = nn.MultiheadAttention(d, heads, batch_first=True)
+        self.ff = nn.Sequential(nn.Linear(d, 2 * d), nn.GELU(), nn.Linear(2 * d, d))
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        h = self.norm1(x)
+        # A frame with no valid point would attend to nothing (NaN): let it attend to all.
+        pad = ~mask & mask.any(1, keepdim=True)
+        a, _ = self.attn(h, h, h, key_padding_mask=pad, need_weights=False)
+        x = x + a
+        x = x + self.ff(self.norm2(x))
+        return x * mask[..., None]
+
+
+class PointEncoder(nn.Module):
+    """Alternating global self-attention and k-NN local aggregation layers (RoMo Sec. 3.1):
+    (B, n, d_in) positions or features -> (B, n, width) point features."""
+
+    def __init__(self, d_in: int = 3, width: int = 64, depth: int = 2, k: int = 16, heads: int = 4):
+        super().__init__()
+        self.embed = nn.Linear(d_in, width)
+        self.blocks = nn.ModuleList()
+        for _ in range(depth):
+            self.blocks.append(SelfAttentionBlock(width, heads))
+            self.blocks.append(EdgeConv(width, width, k))
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        h = self.embed(x) * mask[..., None]
+        for block in self.blocks:
+            h = h + block(h, mask) if isinstance(block, EdgeConv) else block(h, mask)
+        return h
+
+
+def masked_max(h: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """(B, n, d) -> (B, d): max over valid points (0 for an empty frame)."""
+    out = h.masked_fill(~mask[..., None], float("-inf")).amax(1)
+    return torch.where(torch.isfinite(out), out, torch.zeros_like(out))

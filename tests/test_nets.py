@@ -1,0 +1,90 @@
+import numpy as np
+import pytest
+import torch
+
+from romo import kernels
+from romo.nets.align import AlignmentNet, alignment_loss, rotation
+from romo.nets.labeler import LabelerNet, assignment_loss
+from romo.nets.layers import EdgeConv, PointEncoder, SelfAttentionBlock, knn_indices
+from romo.nets.segment import SegmentationNet, segmentation_loss
+
+
+@pytest.fixture
+def batch():
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(3, 12, 3, generator=g)
+    mask = torch.arange(12)[None] < torch.tensor([12, 7, 1])[:, None]
+    return x, mask
+
+
+def test_knn_indices_follow_the_kernel_rule(batch):
+    x, mask = batch
+    idx = knn_indices(x, mask, 4).numpy()
+    ref, _ = kernels.knn_features(x.numpy().astype(np.float64), 4, mask.sum(1).numpy())
+    for b, m in enumerate(mask.sum(1).tolist()):
+        np.testing.assert_array_equal(idx[b, :m], ref[b, :m])
+
+
+@pytest.mark.parametrize("layer", [lambda: EdgeConv(3, 8, k=4), lambda: SelfAttentionBlock(3, heads=1), lambda: PointEncoder(3, 16, 1, 4, 2)])
+def test_layers_are_permutation_equivariant_and_ignore_padding(batch, layer):
+    torch.manual_seed(0)
+    net = layer().eval()
+    x, mask = batch
+    out = net(x, mask)
+    perm = torch.randperm(7)
+    x2 = x.clone()
+    x2[1, :7] = x[1, perm]
+    x2[1, 7:] = 100.0  # garbage in the padding
+    out2 = net(x2, mask)
+    torch.testing.assert_close(out2[1, :7], out[1, perm], atol=1e-5, rtol=1e-5)
+    assert (out2[~mask] == 0).all() and torch.isfinite(out).all()
+
+
+def test_alignment_loss_and_projection():
+    g = torch.Generator().manual_seed(1)
+    M = torch.randn(5, 3, 3, generator=g)
+    R = rotation(M)
+    torch.testing.assert_close(R @ R.transpose(1, 2), torch.eye(3).expand(5, 3, 3), atol=1e-5, rtol=0)
+    assert torch.allclose(torch.linalg.det(R), torch.ones(5), atol=1e-5)
+    assert alignment_loss(R, R).item() == pytest.approx(0.0, abs=1e-9)
+    assert alignment_loss(M, R).item() > 0
+    net = AlignmentNet(width=16, depth=1, k=4)
+    assert net(torch.randn(2, 10, 3), torch.ones(2, 10, dtype=torch.bool)).shape == (2, 3, 3)
+
+
+def test_labeler_learns_a_tiny_assignment():
+    # Fixed points with fixed labels and a ghost: a few hundred steps must get them right.
+    torch.manual_seed(0)
+    base = torch.randn(6, 3)
+    net = LabelerNet(n_labels=5, width=32, depth=1, k=4, iters=10)
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    target = torch.tensor([[0, 1, 2, 3, 4, -1]])
+    mask = torch.ones(1, 6, dtype=torch.bool)
+    for _ in range(300):
+        perm = torch.randperm(6)
+        _, log_p = net(base[perm][None] + 0.01 * torch.randn(1, 6, 3), mask)
+        loss = assignment_loss(log_p, target[:, perm], mask)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    _, log_p = net(base[None], mask)
+    pred = log_p[0, :6].argmax(-1)
+    assert torch.equal(torch.where(pred == 5, -1, pred), target[0])
+
+
+def test_assignment_loss_counts_absent_labels():
+    log_p = torch.log(torch.full((1, 3, 4), 0.5))
+    mask = torch.tensor([[True, True]])
+    both = assignment_loss(log_p, torch.tensor([[0, 1]]), mask)
+    ghost = assignment_loss(log_p, torch.tensor([[0, -1]]), mask)
+    assert both.item() != ghost.item() and torch.isfinite(both)
+
+
+def test_segmentation_shapes_and_loss(batch):
+    x, mask = batch
+    net = SegmentationNet(width=16, depth=1, k=4)
+    logits = net(x, mask)
+    assert logits.shape == (3, 12, 4)
+    loss = segmentation_loss(logits, torch.zeros(3, 12, dtype=torch.long), mask)
+    loss.backward()
+    assert all(p.grad is not None for p in net.parameters() if p.requires_grad)
