@@ -56,6 +56,22 @@ def _synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from romo.data import shared_data_dir
+    from romo.train.loop import LabelerTrainConfig, train_labeler
+
+    data = pathlib.Path(args.data) if args.data else shared_data_dir()
+    if data is None:
+        raise ValueError("training data not found: pass --data or set ROMO_SHARED_DATA")
+    cfg = LabelerTrainConfig(steps=args.steps, batch_frames=args.batch_frames, width=args.width, depth=args.depth,
+                             profile=args.profile, seed=args.seed)
+    metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
+    print(f"done: {metrics}")
+    return 0
+
+
 def _info(args: argparse.Namespace) -> int:
     from romo.info import summarise
 
@@ -86,6 +102,19 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--seed", type=int, default=0)
     synth.add_argument("-o", "--output", required=True, help="the take to write (.npz)")
     synth.set_defaults(func=_synth)
+
+    train = sub.add_parser("train", help="train a network on synthetic takes made on the fly")
+    train.add_argument("what", choices=["labeler"], help="the single-network labeler (73 labels); per-part nets follow")
+    train.add_argument("--out", required=True, help="folder for checkpoint.pt and config.json (resumed when present)")
+    train.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA or ../shared/data)")
+    train.add_argument("--steps", type=int, default=20000)
+    train.add_argument("--batch-frames", type=int, default=32)
+    train.add_argument("--width", type=int, default=64)
+    train.add_argument("--depth", type=int, default=2)
+    train.add_argument("--profile", default="production", choices=["production", "grab", "clean"])
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--no-resume", action="store_true", help="start afresh even if a checkpoint exists")
+    train.set_defaults(func=_train)
 
     info = sub.add_parser("info", help="summarise takes and captures (.npz take, .c3d, .bvh)")
     info.add_argument("files", nargs="+")

@@ -67,3 +67,10 @@ def test_cli_synth_and_info(shared_data, tmp_path, monkeypatch, capsys):
     assert main(["synth", "--body", str(body), "-o", str(tmp_path / "x.npz")]) == 1
     assert "occlusion statistics not found" in capsys.readouterr().err
     assert not (tmp_path / "x.npz").exists()
+
+
+def test_cli_train_needs_data(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("ROMO_SHARED_DATA", str(tmp_path / "nowhere"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", "labeler", "--out", str(tmp_path / "o"), "--steps", "1"]) == 1
+    assert "training data not found" in capsys.readouterr().err
