@@ -72,6 +72,27 @@ def _train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval_tracklets(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from romo.eval.metrics import shuffled_cloud, tracklet_purity
+    from romo.io.c3d import read_c3d
+    from romo.label.tracklets import TrackletConfig, tracklets_of
+
+    cfg = TrackletConfig(window_s=args.window_s, th_pos=args.th_pos)
+    print(f"# tracklets from positions only: window {cfg.window_s:.4g} s, th_pos {cfg.th_pos:g} m")
+    for path in args.files:
+        cap = read_c3d(path)
+        if not cap.marker_names:
+            print(f"{path}: no labeled markers, skipped")
+            continue
+        points, offsets, truth = shuffled_cloud(cap.markers, np.random.default_rng(args.seed))
+        r = tracklet_purity(tracklets_of(points, offsets, cap.rate, cfg), truth)
+        print(f"{path}: {cap.n_frames} frames at {cap.rate:g} Hz (W = {cfg.window(cap.rate)} frames), {len(points)} points: "
+              f"purity {100 * r['purity']:.2f}%, mean tracklet length {r['mean_length']:.1f} frames, {r['tracklets']} tracklets")
+    return 0
+
+
 def _info(args: argparse.Namespace) -> int:
     from romo.info import summarise
 
@@ -115,6 +136,15 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--no-resume", action="store_true", help="start afresh even if a checkpoint exists")
     train.set_defaults(func=_train)
+
+    ev = sub.add_parser("eval", help="measure romo on data")
+    ev_sub = ev.add_subparsers(dest="what", required=True)
+    evt = ev_sub.add_parser("tracklets", help="tracklet purity on labeled C3D captures shuffled into raw clouds")
+    evt.add_argument("files", nargs="+", help="labeled .c3d captures")
+    evt.add_argument("--window-s", type=float, default=1.0 / 60.0, help="edge window in seconds (default 1/60)")
+    evt.add_argument("--th-pos", type=float, default=0.04, help="position threshold in metres (default 0.04)")
+    evt.add_argument("--seed", type=int, default=0)
+    evt.set_defaults(func=_eval_tracklets)
 
     info = sub.add_parser("info", help="summarise takes and captures (.npz take, .c3d, .bvh)")
     info.add_argument("files", nargs="+")

@@ -1,0 +1,1 @@
+"""Evaluation: label metrics (F1, accuracy) and tracklet quality."""
