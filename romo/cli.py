@@ -66,7 +66,7 @@ def _train(args: argparse.Namespace) -> int:
     if data is None:
         raise ValueError("training data not found: pass --data or set ROMO_SHARED_DATA")
     cfg = LabelerTrainConfig(steps=args.steps, batch_frames=args.batch_frames, width=args.width, depth=args.depth,
-                             profile=args.profile, seed=args.seed)
+                             profile=args.profile, align=args.align, seed=args.seed)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -133,6 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--width", type=int, default=64)
     train.add_argument("--depth", type=int, default=2)
     train.add_argument("--profile", default="production", choices=["production", "grab", "clean"])
+    train.add_argument("--align", default="teacher", choices=["teacher", "none"],
+                       help="undo the true root rotation (teacher) or learn yaw invariance (none)")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--no-resume", action="store_true", help="start afresh even if a checkpoint exists")
     train.set_defaults(func=_train)

@@ -24,9 +24,13 @@ class LabelerNet(nn.Module):
         self.dustbin = nn.Parameter(torch.tensor(1.0))
         self.iters = iters
 
-    def forward(self, points: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def scores(self, points: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Point features (B, n, width) and matching scores (B, n, L), before Sinkhorn."""
         f = self.encoder(points, mask)
-        scores = self.proj(f) @ self.labels.T / self.labels.shape[1] ** 0.5
+        return f, self.proj(f) @ self.labels.T / self.labels.shape[1] ** 0.5
+
+    def forward(self, points: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        f, scores = self.scores(points, mask)
         return f, sinkhorn_log_torch(scores, self.dustbin, self.iters, mask.sum(1))
 
 

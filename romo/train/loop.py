@@ -44,12 +44,15 @@ class LabelerTrainConfig:
     val_every: int = 500
     val_frames: int = 256
     checkpoint_every: int = 500
+    align: str = "teacher"  # "teacher": undo the true root rotation; "none": learn yaw invariance (SOMA-like)
     seed: int = 0
 
     def __post_init__(self):
         for name in ("steps", "batch_frames", "width", "depth", "k", "frames_per_take", "batches_per_take", "val_every", "val_frames", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected >= 1, got {getattr(self, name)}")
+        if self.align not in ("teacher", "none"):
+            raise ValueError(f"LabelerTrainConfig.align: expected 'teacher' or 'none', got {self.align!r}")
 
 
 class TakeSource:
@@ -88,8 +91,8 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     if cache.get("id") != take_id:
         cache["id"], cache["take"] = take_id, source.take(cfg.seed * 1_000_003 + take_id, cfg.profile, cfg.frames_per_take)
     b = sample_frames(cache["take"], source.template.layout.parts, cfg.batch_frames, np.random.default_rng([cfg.seed, step]))
-    # Teacher alignment while the alignment net is not trained: undo the true root rotation.
-    pts = np.einsum("bji,bnj->bni", b.root_rot, b.points)
+    # Teacher alignment (while no alignment net is trained) undoes the true root rotation.
+    pts = np.einsum("bji,bnj->bni", b.root_rot, b.points) if cfg.align == "teacher" else b.points
     return torch.from_numpy(pts), torch.from_numpy(b.mask), torch.from_numpy(b.labels)
 
 
