@@ -93,6 +93,46 @@ def _eval_tracklets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _label(args: argparse.Namespace) -> int:
+    import os
+
+    from romo.io.c3d import read_c3d, write_c3d
+    from romo.label.model import load_labeler
+    from romo.label.pipeline import label_take
+    from romo.takes import RawTake
+
+    if not args.model:
+        raise ValueError("no trained default model ships with this romo yet: pass --model CHECKPOINT (from `romo train labeler`)")
+    if os.path.abspath(args.input) == os.path.abspath(args.output):
+        raise ValueError("the output must not overwrite the input file")
+    net, names = load_labeler(args.model)
+    cap = read_c3d(args.input)
+    points, offsets = cap.raw_cloud()
+    labeled = label_take(RawTake(points, offsets, cap.rate), net, names)
+    write_c3d(args.output, names, labeled.markers, cap.rate)
+    seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
+    print(f"{args.output}: {cap.n_frames} frames, {len(points)} points, {100 * seen:.1f}% labeled")
+    return 0
+
+
+def _eval_label(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from romo.data import shared_data_dir
+    from romo.eval.label_eval import evaluate, format_table, held_out_takes
+    from romo.label.model import load_labeler
+
+    data = pathlib.Path(args.data) if args.data else shared_data_dir()
+    if data is None:
+        raise ValueError("data not found: pass --data or set ROMO_SHARED_DATA")
+    net, names = load_labeler(args.model)
+    for profile in args.profiles:
+        template, takes = held_out_takes(data, profile, args.takes, args.frames)
+        print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames")
+        print(format_table(evaluate(net, names, takes, template.layout.parts)))
+    return 0
+
+
 def _info(args: argparse.Namespace) -> int:
     from romo.info import summarise
 
@@ -147,6 +187,19 @@ def build_parser() -> argparse.ArgumentParser:
     evt.add_argument("--th-pos", type=float, default=0.04, help="position threshold in metres (default 0.04)")
     evt.add_argument("--seed", type=int, default=0)
     evt.set_defaults(func=_eval_tracklets)
+    evl = ev_sub.add_parser("label", help="label F1 and accuracy on held-out synthetic takes, with ablations")
+    evl.add_argument("--model", required=True, help="a labeler checkpoint")
+    evl.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA)")
+    evl.add_argument("--profiles", nargs="+", default=["production", "grab"])
+    evl.add_argument("--takes", type=int, default=4)
+    evl.add_argument("--frames", type=int, default=600)
+    evl.set_defaults(func=_eval_label)
+
+    lab = sub.add_parser("label", help="label a raw C3D capture (writes a labeled C3D)")
+    lab.add_argument("input")
+    lab.add_argument("-o", "--output", required=True)
+    lab.add_argument("--model", help="a labeler checkpoint (no default model ships yet)")
+    lab.set_defaults(func=_label)
 
     info = sub.add_parser("info", help="summarise takes and captures (.npz take, .c3d, .bvh)")
     info.add_argument("files", nargs="+")

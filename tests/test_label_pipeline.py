@@ -88,3 +88,60 @@ def test_pipeline_shapes_and_constraints_with_an_untrained_net(rng):
         label_take(raw, net, t.layout.names[:5])
     with pytest.raises(ValueError, match="offsets"):
         RawTake(raw.points, raw.offsets[:-1], 120.0)
+
+
+@pytest.fixture
+def tiny_checkpoint(tmp_path):
+    import dataclasses
+
+    from romo.train.loop import LabelerTrainConfig
+
+    cfg = LabelerTrainConfig(width=16, depth=1, k=4, sinkhorn_iters=5)
+    torch.manual_seed(0)
+    net = LabelerNet(73, 16, 1, 4, 5)
+    path = tmp_path / "tiny.pt"
+    torch.save({"model": net.state_dict(), "config": dataclasses.asdict(cfg), "step": 0, "metrics": {}}, path)
+    return path
+
+
+@pytest.mark.shared_data
+def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_checkpoint, tmp_path, capsys):
+    import os
+
+    from romo.cli import main
+    from romo.io.c3d import read_c3d
+
+    for name in ("S01_Pronetokneel01_mksrem.c3d", "S09_KneeltoRun02.c3d"):
+        src = shared_data / "c3d" / "raw" / name
+        before = os.stat(src).st_mtime_ns
+        out = tmp_path / name
+        assert main(["label", str(src), "-o", str(out), "--model", str(tiny_checkpoint)]) == 0
+        cap = read_c3d(out)
+        assert len(cap.marker_names) == 73 and cap.n_frames == read_c3d(src).n_frames
+        assert os.stat(src).st_mtime_ns == before
+    assert main(["label", str(src), "-o", str(src), "--model", str(tiny_checkpoint)]) == 1
+    assert main(["label", str(src), "-o", str(tmp_path / "x.c3d")]) == 1
+    assert "no trained default model" in capsys.readouterr().err
+
+
+@pytest.mark.shared_data
+def test_romo_eval_label_prints_the_tables(shared_data, tiny_checkpoint, capsys):
+    from romo.cli import main
+
+    assert main(["eval", "label", "--model", str(tiny_checkpoint), "--data", str(shared_data), "--profiles", "production",
+                 "--takes", "1", "--frames", "40"]) == 0
+    out = capsys.readouterr().out
+    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=0", "q=2"):
+        assert row in out
+    assert "body F1" in out and "hand F1" in out
+
+
+def test_load_labeler_errors(tmp_path):
+    from romo.label.model import load_labeler
+
+    (tmp_path / "x.pt").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="cannot read"):
+        load_labeler(tmp_path / "x.pt")
+    torch.save({"a": 1}, tmp_path / "y.pt")
+    with pytest.raises(ValueError, match="not a romo labeler"):
+        load_labeler(tmp_path / "y.pt")

@@ -34,21 +34,29 @@ def knn_indices(x: torch.Tensor, mask: torch.Tensor, k: int) -> torch.Tensor:
 
 
 class EdgeConv(nn.Module):
-    """Local aggregation (DGCNN Eq. 7): h([x_i, x_j - x_i]) max-pooled over the k nearest
-    neighbours j of point i in feature space. (B, n, d_in) -> (B, n, d_out)."""
+    """Local aggregation (DGCNN Eq. 7): max over the k nearest neighbours j (feature space)
+    of GELU(W [x_i, x_j - x_i]), then a per-point LayerNorm and Linear. (B, n, d_in) -> (B, n, d_out).
+
+    The first layer is linear, so W [x_i, x_j - x_i] = A x_i + B x_j: both products are
+    taken per point and only the sum and GELU run per edge (k times fewer matrix
+    products than on the concatenated edge features, and no (B, n, k, 2d) tensor).
+    """
 
     def __init__(self, d_in: int, d_out: int, k: int = 16):
         super().__init__()
         self.k = k
-        self.mlp = nn.Sequential(nn.Linear(2 * d_in, d_out), nn.LayerNorm(d_out), nn.GELU(), nn.Linear(d_out, d_out))
+        self.centre = nn.Linear(d_in, d_out)
+        self.neighbour = nn.Linear(d_in, d_out, bias=False)
+        self.out = nn.Sequential(nn.LayerNorm(d_out), nn.Linear(d_out, d_out))
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        B, n, d = x.shape
+        B, n, _ = x.shape
         idx = knn_indices(x, mask, self.k)  # (B, n, k)
-        nbr = torch.gather(x[:, None].expand(B, n, n, d), 2, idx[..., None].expand(B, n, self.k, d))
-        xi = x[:, :, None].expand_as(nbr)
-        h = self.mlp(torch.cat([xi, nbr - xi], -1)).amax(2)
-        return h * mask[..., None]
+        nb = self.neighbour(x)
+        d = nb.shape[-1]
+        nbr = nb.gather(1, idx.reshape(B, n * self.k, 1).expand(B, n * self.k, d)).view(B, n, self.k, d)
+        h = nn.functional.gelu(self.centre(x)[:, :, None] + nbr).amax(2)
+        return self.out(h) * mask[..., None]
 
 
 class SelfAttentionBlock(nn.Module):

@@ -1,0 +1,66 @@
+"""Frames per second of the whole labeling stage (network, Sinkhorn, tracklets, labels).
+
+    python benchmarks/bench_label.py [--quick] [--width 64] [--depth 2]
+
+Runs romo.label.pipeline.label_take with a LabelerNet of the given size (the
+weights do not change the speed) on a synthetic 73-marker take with ghosts, on
+2 threads, and prints the stages' times. Target: >= 2,000 frames/s.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+os.environ.setdefault("OMP_NUM_THREADS", "2")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from romo import kernels  # noqa: E402
+from romo.bodies import default_template  # noqa: E402
+from romo.label.pipeline import LabelConfig, label_take, network_confidences  # noqa: E402
+from romo.nets.labeler import LabelerNet  # noqa: E402
+from romo.synth.corrupt import CorruptionProfile  # noqa: E402
+from romo.synth.motion import Motion  # noqa: E402
+from romo.synth.takes import make_take  # noqa: E402
+from romo.takes import RawTake  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--width", type=int, default=64)
+    ap.add_argument("--depth", type=int, default=2)
+    args = ap.parse_args(argv)
+    torch.set_num_threads(2)
+    kernels.set_num_threads(2)
+    frames = 600 if args.quick else 3000
+    t = default_template()
+    rng = np.random.default_rng(0)
+    rot = np.tile(np.eye(3, dtype=np.float32), (frames, 52, 1, 1))
+    wave = 0.3 * np.sin(np.arange(frames) / 120.0 * 2 * np.pi)[:, None]
+    rot[:, 16] = np.stack([np.cos(wave), -np.sin(wave), 0 * wave, np.sin(wave), np.cos(wave), 0 * wave,
+                           0 * wave, 0 * wave, 1 + 0 * wave], -1).reshape(frames, 3, 3)
+    motion = Motion(rot, np.c_[np.linspace(0, 3, frames), np.zeros((frames, 2))].astype(np.float32), 120.0)
+    prof = CorruptionProfile(body_occlusion=0, hand_occlusion=0, duplicate_rate=2, reflection_rate=2, static_ghosts=3)
+    take = make_take(t, motion, prof, seed=0)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    torch.manual_seed(0)
+    net = LabelerNet(73, width=args.width, depth=args.depth)
+    cfg = LabelConfig()
+    label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), net, t.layout.names, cfg)  # warm up
+    t0 = time.perf_counter()
+    conf, feats = network_confidences(net, raw, cfg)
+    t_net = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    label_take(raw, net, t.layout.names, cfg)
+    t_all = time.perf_counter() - t0
+    ppf = len(raw.points) / raw.n_frames
+    print(f"bench=label frames={frames} points_per_frame={ppf:.1f} width={args.width} depth={args.depth} "
+          f"network_and_sinkhorn_s={t_net:.3f} whole_stage_s={t_all:.3f} frames_per_s={frames / t_all:.0f} "
+          f"target=2000 met={'yes' if frames / t_all >= 2000 else 'no'}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

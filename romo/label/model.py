@@ -1,0 +1,29 @@
+"""Loading trained labeling networks."""
+from __future__ import annotations
+
+import os
+
+from romo.bodies import default_template
+
+
+def load_labeler(path: str | os.PathLike):
+    """(LabelerNet, marker names) from a checkpoint written by `romo train labeler`."""
+    import torch
+
+    from romo.nets.labeler import LabelerNet
+
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # torch.load raises unpickling, zip and OS errors alike
+        raise ValueError(f"{path}: cannot read a labeler checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(state, dict) or "model" not in state or "config" not in state:
+        raise ValueError(f"{path}: not a romo labeler checkpoint")
+    cfg = state["config"]
+    names = tuple(state.get("marker_names", default_template().layout.names))
+    net = LabelerNet(len(names), cfg["width"], cfg["depth"], cfg["k"], cfg["sinkhorn_iters"])
+    try:
+        net.load_state_dict(state["model"])
+    except RuntimeError as e:
+        raise ValueError(f"{path}: the checkpoint does not fit this romo's LabelerNet ({str(e).splitlines()[0]})") from None
+    net.eval()
+    return net, names
