@@ -130,12 +130,42 @@ void edge_features(const T* features, int64_t B, int64_t n, int64_t d, const int
   }
 }
 
+template <class T>
+void edge_extrema(const T* centre, const T* neighbour, int64_t B, int64_t n, int64_t d, const int64_t* counts,
+                  const int64_t* idx, int64_t k, T* hi, T* lo) {
+  using RowV = Eigen::Array<T, 1, Eigen::Dynamic>;
+#pragma omp parallel for schedule(dynamic, 16)
+  for (int64_t b = 0; b < B; ++b) {
+    const int64_t m = counts[b];
+    const T* C = centre + b * n * d;
+    const T* NB = neighbour + b * n * d;
+    std::fill(hi + (b * n + m) * d, hi + (b + 1) * n * d, T(0));
+    std::fill(lo + (b * n + m) * d, lo + (b + 1) * n * d, T(0));
+    for (int64_t i = 0; i < m; ++i) {
+      Eigen::Map<RowV> h(hi + (b * n + i) * d, d), l(lo + (b * n + i) * d, d);
+      const int64_t* nbr = idx + (b * n + i) * k;
+      h = Eigen::Map<const RowV>(NB + nbr[0] * d, d);
+      l = h;
+      for (int64_t s = 1; s < k; ++s) {
+        const Eigen::Map<const RowV> row(NB + nbr[s] * d, d);
+        h = h.max(row);
+        l = l.min(row);
+      }
+      const Eigen::Map<const RowV> c(C + i * d, d);
+      h += c;
+      l += c;
+    }
+  }
+}
+
 #define ROMO_KNN_INSTANTIATE(T)                                                                   \
   template void knn_positions<T>(const T*, int64_t, int64_t, const int64_t*, int64_t, int64_t*, T*); \
   template void knn_features<T>(const T*, int64_t, int64_t, int64_t, const int64_t*, int64_t,       \
                                 int64_t*, T*);                                                     \
   template void edge_features<T>(const T*, int64_t, int64_t, int64_t, const int64_t*,              \
-                                 const int64_t*, int64_t, T*);
+                                 const int64_t*, int64_t, T*);                                    \
+  template void edge_extrema<T>(const T*, const T*, int64_t, int64_t, int64_t, const int64_t*, const int64_t*,  \
+                                int64_t, T*, T*);
 ROMO_KNN_INSTANTIATE(float)
 ROMO_KNN_INSTANTIATE(double)
 

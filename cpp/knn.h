@@ -27,4 +27,12 @@ template <class T>
 void edge_features(const T* features, int64_t B, int64_t n, int64_t d, const int64_t* counts,
                    const int64_t* idx, int64_t k, T* out);
 
+// EdgeConv's aggregation without the (B, n, k, d) tensor: for each valid point i,
+// hi[b, i] = max_s (centre[b, i] + neighbour[b, idx[b, i, s]]) and lo[b, i] the min
+// (elementwise over d). Since GELU decreases up to its minimum and increases after,
+// max_s GELU(a_s) = max(GELU(max_s a_s), GELU(min_s a_s)). Padding rows are 0.
+template <class T>
+void edge_extrema(const T* centre, const T* neighbour, int64_t B, int64_t n, int64_t d, const int64_t* counts,
+                  const int64_t* idx, int64_t k, T* hi, T* lo);
+
 }  // namespace romo

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['build_tracklets', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'twist_rotation', 'twist_swing']
+__all__: list[str] = ['build_tracklets', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'twist_rotation', 'twist_swing']
 def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1) -> numpy.ndarray:
     """
     Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
@@ -20,6 +20,25 @@ def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayL
     Returns:
         (P,) int64 tracklet id per point, numbered 0.. in order of first point;
         -1 for NaN rows.
+    """
+def edge_extrema(centre: numpy.typing.ArrayLike, neighbour: numpy.typing.ArrayLike, idx: numpy.typing.ArrayLike, counts: numpy.typing.ArrayLike | None = None) -> tuple[numpy.ndarray, numpy.ndarray]:
+    """
+    EdgeConv aggregation without materialising the edges (RoMo Sec. 3.1; DGCNN Eq. 7).
+    
+    With a linear first layer, W [x_i, x_j - x_i] = A x_i + B x_j. Given centre = A x (+ bias)
+    and neighbour = B x, this returns, for every valid point i and feature c,
+    hi = max_s (centre_i + neighbour_j(s)) and lo = min_s (...) over its k neighbours j(s).
+    GELU decreases up to its minimum and increases after it, so
+    max_s GELU(a_s) = max(GELU(hi), GELU(lo)): the aggregation needs two GELUs per
+    point instead of k.
+    
+    Args:
+        centre, neighbour: (B, n, d) float32/float64.
+        idx: (B, n, k) neighbour indices within the frame (knn_features).
+        counts: (B,) valid points per frame, or None.
+    
+    Returns:
+        (hi, lo): (B, n, d) each, same dtype; zero for padding rows.
     """
 def edge_features(features: numpy.typing.ArrayLike, idx: numpy.typing.ArrayLike, counts: numpy.typing.ArrayLike | None = None) -> numpy.ndarray:
     """

@@ -17,6 +17,7 @@ import numpy as np
 
 from romo._core import (
     build_tracklets,
+    edge_extrema,
     edge_features,
     forward_kinematics,
     get_num_threads,
@@ -37,6 +38,7 @@ from romo._core import (
 
 __all__ = [
     "build_tracklets",
+    "edge_extrema",
     "edge_features",
     "forward_kinematics",
     "get_num_threads",

@@ -88,3 +88,39 @@ def test_segmentation_shapes_and_loss(batch):
     loss = segmentation_loss(logits, torch.zeros(3, 12, dtype=torch.long), mask)
     loss.backward()
     assert all(p.grad is not None for p in net.parameters() if p.requires_grad)
+
+
+def test_edgeconv_inference_kernel_matches_the_training_path(batch):
+    torch.manual_seed(0)
+    layer = EdgeConv(3, 8, k=4)
+    x, mask = batch
+    train_path = layer(x, mask)
+    with torch.no_grad():
+        kernel_path = layer(x, mask)
+    torch.testing.assert_close(kernel_path, train_path.detach(), atol=1e-6, rtol=1e-5)
+    # and the max/min identity against the plain definition, max over k of GELU
+    B, n, _ = x.shape
+    idx = knn_indices(x, mask, 4)
+    c, nb = layer.centre(x), layer.neighbour(x)
+    plain = torch.nn.functional.gelu(c[:, :, None] + nb[torch.arange(B)[:, None, None], idx]).amax(2)
+    torch.testing.assert_close(layer.out(plain) * mask[..., None], train_path, atol=1e-6, rtol=1e-5)
+
+
+def test_edge_extrema_matches_naive(rng):
+    from reference import knn_naive
+
+    c = rng.normal(size=(4, 15, 6))
+    nb = rng.normal(size=(4, 15, 6))
+    counts = np.array([15, 7, 1, 0])
+    idx, _ = kernels.knn_features(c, 5, counts)
+    hi, lo = kernels.edge_extrema(c, nb, idx, counts)
+    ref_idx, _ = knn_naive(c, 5, counts)
+    for b, m in enumerate(counts):
+        a = c[b, :m, None] + nb[b][idx[b, :m]]
+        np.testing.assert_allclose(hi[b, :m], a.max(1), atol=1e-12)
+        np.testing.assert_allclose(lo[b, :m], a.min(1), atol=1e-12)
+        assert (hi[b, m:] == 0).all() and (lo[b, m:] == 0).all()
+    with pytest.raises(ValueError, match="neighbour index"):
+        kernels.edge_extrema(c, nb, np.full_like(idx, 20), counts)
+    with pytest.raises(ValueError, match="neighbour: expected shape"):
+        kernels.edge_extrema(c, nb[:, :3], idx, counts)

@@ -54,6 +54,35 @@ py::array edges_t(const py::array& x_in, const py::array_t<int64_t, py::array::c
   return out;
 }
 
+template <class T>
+Pair extrema_t(const py::array& c_in, const py::array& nb_in, const py::array_t<int64_t, py::array::c_style>& idx,
+               const std::vector<int64_t>& counts) {
+  const auto c = contiguous<T>(c_in);
+  const auto nb = contiguous<T>(nb_in);
+  const py::ssize_t B = c.shape(0), n = c.shape(1), d = c.shape(2), k = idx.shape(2);
+  for (py::ssize_t b = 0; b < B; ++b) {
+    check_finite(c.data() + b * n * d, counts[b] * d, "centre");
+    check_finite(nb.data() + b * n * d, counts[b] * d, "neighbour");
+  }
+  const int64_t* I = idx.data();
+  for (py::ssize_t b = 0; b < B; ++b)
+    for (int64_t i = 0; i < counts[b] * k; ++i) {
+      const int64_t j = I[b * n * k + i];
+      if (j < 0 || j >= counts[b])
+        fail("idx[" + std::to_string(b) + "] holds " + std::to_string(j) + ": expected a neighbour index in [0, " +
+             std::to_string(counts[b]) + ") for every valid row");
+    }
+  auto hi = empty<T>({B, n, d});
+  auto lo = empty<T>({B, n, d});
+  T* h = hi.mutable_data();
+  T* l = lo.mutable_data();
+  {
+    py::gil_scoped_release release;
+    edge_extrema<T>(c.data(), nb.data(), B, n, d, counts.data(), I, k, h, l);
+  }
+  return Pair(hi, lo);
+}
+
 }  // namespace
 
 void bind_knn(py::module_& m) {
@@ -95,6 +124,36 @@ void bind_knn(py::module_& m) {
       "Args:\n    features: (B, n, d) float32/float64.\n    idx: (B, n, k) neighbour indices within the frame "
       "(from knn_features or knn_positions).\n    counts: (B,) valid points per frame, or None.\n\n"
       "Returns:\n    (B, n, k, 2d) edge features, same dtype; zero for padding rows.");
+  m.def(
+      "edge_extrema",
+      [](const ArrayLike& centre, const ArrayLike& neighbour, const ArrayLike& idx_in, const OptArray& counts) -> Pair {
+        const Precision p = precision_of(centre, "centre");
+        same_precision(neighbour, "neighbour", p);
+        check_shape(centre, "centre", {-1, -1, -1}, "(B, n, d)");
+        check_shape(neighbour, "neighbour", {centre.shape(0), centre.shape(1), centre.shape(2)}, "(B, n, d) as centre");
+        const auto idx = int64_array(idx_in, "idx");
+        check_shape(idx, "idx", {centre.shape(0), centre.shape(1), -1}, "(B, n, k) matching centre");
+        if (idx.shape(2) < 1) fail("idx: expected k >= 1 neighbours");
+        const auto c = counts_or_full(counts, centre.shape(0), centre.shape(1), "counts");
+        return p == Precision::f32 ? extrema_t<float>(centre, neighbour, idx, c) : extrema_t<double>(centre, neighbour, idx, c);
+      },
+      py::arg("centre"), py::arg("neighbour"), py::arg("idx"), py::arg("counts") = py::none(),
+      R"doc(EdgeConv aggregation without materialising the edges (RoMo Sec. 3.1; DGCNN Eq. 7).
+
+With a linear first layer, W [x_i, x_j - x_i] = A x_i + B x_j. Given centre = A x (+ bias)
+and neighbour = B x, this returns, for every valid point i and feature c,
+hi = max_s (centre_i + neighbour_j(s)) and lo = min_s (...) over its k neighbours j(s).
+GELU decreases up to its minimum and increases after it, so
+max_s GELU(a_s) = max(GELU(hi), GELU(lo)): the aggregation needs two GELUs per
+point instead of k.
+
+Args:
+    centre, neighbour: (B, n, d) float32/float64.
+    idx: (B, n, k) neighbour indices within the frame (knn_features).
+    counts: (B,) valid points per frame, or None.
+
+Returns:
+    (hi, lo): (B, n, d) each, same dtype; zero for padding rows.)doc");
 }
 
 }  // namespace romo::bind

@@ -9,6 +9,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from romo import kernels
+
 
 def knn_indices(x: torch.Tensor, mask: torch.Tensor, k: int) -> torch.Tensor:
     """(B, n, k) indices of each point's k nearest valid points in feature space, itself
@@ -52,10 +54,16 @@ class EdgeConv(nn.Module):
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         B, n, _ = x.shape
         idx = knn_indices(x, mask, self.k)  # (B, n, k)
-        nb = self.neighbour(x)
-        d = nb.shape[-1]
-        nbr = nb.gather(1, idx.reshape(B, n * self.k, 1).expand(B, n * self.k, d)).view(B, n, self.k, d)
-        h = nn.functional.gelu(self.centre(x)[:, :, None] + nbr).amax(2)
+        centre, nb = self.centre(x), self.neighbour(x)
+        # GELU falls to its minimum, then rises: max_s GELU(a_s) = max(GELU(max_s a_s), GELU(min_s a_s)).
+        if not torch.is_grad_enabled() and x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64):
+            hi, lo = kernels.edge_extrema(centre.contiguous().numpy(), nb.contiguous().numpy(), idx.numpy(), mask.sum(1).numpy())
+            hi, lo = torch.from_numpy(hi), torch.from_numpy(lo)
+        else:
+            d = nb.shape[-1]
+            a = centre[:, :, None] + nb.gather(1, idx.reshape(B, n * self.k, 1).expand(B, n * self.k, d)).view(B, n, self.k, d)
+            hi, lo = a.amax(2), a.amin(2)
+        h = torch.maximum(nn.functional.gelu(hi), nn.functional.gelu(lo))
         return self.out(h) * mask[..., None]
 
 
