@@ -1,7 +1,10 @@
 """Labeling: align -> segment -> per-part features and Sinkhorn confidences -> tracklets -> labels.
 
-The networks live in romo.nets; this package holds the pipeline around them.
-So far: the tracklet stage and its frame-rate rule (the trained networks follow).
+The networks live in romo.nets; this package holds the pipeline around them
+(pipeline.py), the tracklet stage with its frame-rate rule (tracklets.py) and
+checkpoint loading (model.py). No trained default model ships yet, and the
+alignment and segmentation stages are not wired in: label_take runs one
+labeling network over whole clouds.
 """
 from romo.label.tracklets import TrackletConfig, tracklets_of
 
