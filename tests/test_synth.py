@@ -226,3 +226,14 @@ def test_random_full_body_motion(walk, template, shared_data_module):
     assert m.rate == 120.0 and 0.75 * body.n_frames * 4 < m.n_frames < 1.3 * body.n_frames * 4
     left, right = finger_joint_indices(template.skeleton, "left"), finger_joint_indices(template.skeleton, "right")
     assert not np.allclose(m.local_rot[:, left], np.eye(3), atol=1e-3) and not np.allclose(m.local_rot[:, right], np.eye(3), atol=1e-3)
+
+
+def test_ghosts_per_frame_with_empty_frames(template):
+    take = make_take(template, still_motion(5), "clean", seed=0, sample_actor=False)
+    import dataclasses
+
+    empty = dataclasses.replace(take, points=take.points[:0], labels=take.labels[:0], offsets=np.zeros(6, np.int64))
+    assert empty.ghosts_per_frame().tolist() == [0, 0, 0, 0, 0]
+    off = np.array([0, 2, 2, 3, 3, 3])
+    odd = dataclasses.replace(take, points=take.points[:3], labels=np.array([-1, 4, -1], np.int32), offsets=off)
+    assert odd.ghosts_per_frame().tolist() == [1, 0, 1, 0, 0]

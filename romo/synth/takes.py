@@ -49,7 +49,8 @@ class SynthTake:
 
     def ghosts_per_frame(self) -> np.ndarray:
         """(T,) number of ghost points in each frame."""
-        return np.add.reduceat((self.labels < 0).astype(np.int64), self.offsets[:-1]) if len(self.labels) else np.zeros(self.n_frames, int)
+        frame = np.repeat(np.arange(self.n_frames), np.diff(self.offsets))
+        return np.bincount(frame[self.labels < 0], minlength=self.n_frames)
 
     def save(self, path: str | os.PathLike) -> None:
         """romo's take file (.npz), written whole (temporary file, then renamed)."""
