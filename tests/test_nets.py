@@ -124,3 +124,17 @@ def test_edge_extrema_matches_naive(rng):
         kernels.edge_extrema(c, nb, np.full_like(idx, 20), counts)
     with pytest.raises(ValueError, match="neighbour: expected shape"):
         kernels.edge_extrema(c, nb[:, :3], idx, counts)
+
+
+def test_attention_matches_torch_multihead_attention(batch):
+    torch.manual_seed(0)
+    block = SelfAttentionBlock(8, heads=2).eval()
+    x = torch.randn(3, 12, 8)
+    _, mask = batch
+    with torch.no_grad():
+        ours = block(x, mask)
+        h = block.norm1(x)
+        a, _ = block.attn(h, h, h, key_padding_mask=~mask & mask.any(1, keepdim=True), need_weights=False)
+        y = x + a
+        y = (y + block.ff(block.norm2(y))) * mask[..., None]
+    torch.testing.assert_close(ours, y, atol=1e-5, rtol=1e-5)
