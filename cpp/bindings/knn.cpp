@@ -31,13 +31,8 @@ Pair knn_entry(const py::array& x, int64_t k, const OptArray& counts, bool posit
   return p == Precision::f32 ? knn_t<float>(x, c, k, positions) : knn_t<double>(x, c, k, positions);
 }
 
-template <class T>
-py::array edges_t(const py::array& x_in, const py::array_t<int64_t, py::array::c_style>& idx,
-                  const std::vector<int64_t>& counts) {
-  const auto x = contiguous<T>(x_in);
-  const py::ssize_t B = x.shape(0), n = x.shape(1), d = x.shape(2), k = idx.shape(2);
-  check_finite(x.data(), B * n * d, "features");
-  const int64_t* I = idx.data();
+// Every valid row's neighbours must index a valid point of its own frame.
+void check_neighbour_indices(const int64_t* I, const std::vector<int64_t>& counts, py::ssize_t B, py::ssize_t n, py::ssize_t k) {
   for (py::ssize_t b = 0; b < B; ++b)
     for (int64_t i = 0; i < counts[b] * k; ++i) {
       const int64_t j = I[b * n * k + i];
@@ -45,6 +40,16 @@ py::array edges_t(const py::array& x_in, const py::array_t<int64_t, py::array::c
         fail("idx[" + std::to_string(b) + "] holds " + std::to_string(j) + ": expected a neighbour index in [0, " +
              std::to_string(counts[b]) + ") for every valid row");
     }
+}
+
+template <class T>
+py::array edges_t(const py::array& x_in, const py::array_t<int64_t, py::array::c_style>& idx,
+                  const std::vector<int64_t>& counts) {
+  const auto x = contiguous<T>(x_in);
+  const py::ssize_t B = x.shape(0), n = x.shape(1), d = x.shape(2), k = idx.shape(2);
+  check_finite(x.data(), B * n * d, "features");
+  const int64_t* I = idx.data();
+  check_neighbour_indices(I, counts, B, n, k);
   auto out = empty<T>({B, n, k, 2 * d});
   T* o = out.mutable_data();
   {
@@ -65,13 +70,7 @@ Pair extrema_t(const py::array& c_in, const py::array& nb_in, const py::array_t<
     check_finite(nb.data() + b * n * d, counts[b] * d, "neighbour");
   }
   const int64_t* I = idx.data();
-  for (py::ssize_t b = 0; b < B; ++b)
-    for (int64_t i = 0; i < counts[b] * k; ++i) {
-      const int64_t j = I[b * n * k + i];
-      if (j < 0 || j >= counts[b])
-        fail("idx[" + std::to_string(b) + "] holds " + std::to_string(j) + ": expected a neighbour index in [0, " +
-             std::to_string(counts[b]) + ") for every valid row");
-    }
+  check_neighbour_indices(I, counts, B, n, k);
   auto hi = empty<T>({B, n, d});
   auto lo = empty<T>({B, n, d});
   T* h = hi.mutable_data();
