@@ -65,8 +65,8 @@ def _train(args: argparse.Namespace) -> int:
     data = pathlib.Path(args.data) if args.data else shared_data_dir()
     if data is None:
         raise ValueError("training data not found: pass --data or set ROMO_SHARED_DATA")
-    cfg = LabelerTrainConfig(steps=args.steps, batch_frames=args.batch_frames, width=args.width, depth=args.depth,
-                             profile=args.profile, align=args.align, seed=args.seed)
+    cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
+                             depth=args.depth, profile=args.profile, align=args.align, seed=args.seed)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -97,7 +97,7 @@ def _label(args: argparse.Namespace) -> int:
     import os
 
     from romo.io.c3d import read_c3d, write_c3d
-    from romo.label.model import load_labeler
+    from romo.label.model import load_aligner, load_labeler
     from romo.label.pipeline import label_take
     from romo.takes import RawTake
 
@@ -106,9 +106,10 @@ def _label(args: argparse.Namespace) -> int:
     if os.path.abspath(args.input) == os.path.abspath(args.output):
         raise ValueError("the output must not overwrite the input file")
     net, names = load_labeler(args.model)
+    aligner = load_aligner(args.aligner) if args.aligner else None
     cap = read_c3d(args.input)
     points, offsets = cap.raw_cloud()
-    labeled = label_take(RawTake(points, offsets, cap.rate), net, names)
+    labeled = label_take(RawTake(points, offsets, cap.rate), net, names, aligner=aligner)
     write_c3d(args.output, names, labeled.markers, cap.rate)
     seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
     print(f"{args.output}: {cap.n_frames} frames, {len(points)} points, {100 * seen:.1f}% labeled")
@@ -120,16 +121,18 @@ def _eval_label(args: argparse.Namespace) -> int:
 
     from romo.data import shared_data_dir
     from romo.eval.label_eval import evaluate, format_table, held_out_takes
-    from romo.label.model import load_labeler
+    from romo.label.model import load_aligner, load_labeler
 
     data = pathlib.Path(args.data) if args.data else shared_data_dir()
     if data is None:
         raise ValueError("data not found: pass --data or set ROMO_SHARED_DATA")
     net, names = load_labeler(args.model)
+    aligner = load_aligner(args.aligner) if args.aligner else None
     for profile in args.profiles:
         template, takes = held_out_takes(data, profile, args.takes, args.frames)
-        print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames")
-        print(format_table(evaluate(net, names, takes, template.layout.parts)))
+        print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames, "
+              f"{'aligned by ' + args.aligner if aligner else 'no alignment'}")
+        print(format_table(evaluate(net, names, takes, template.layout.parts, aligner=aligner)))
     return 0
 
 
@@ -165,7 +168,8 @@ def build_parser() -> argparse.ArgumentParser:
     synth.set_defaults(func=_synth)
 
     train = sub.add_parser("train", help="train a network on synthetic takes made on the fly")
-    train.add_argument("what", choices=["labeler"], help="the single-network labeler (73 labels); per-part nets follow")
+    train.add_argument("what", choices=["labeler", "aligner"],
+                       help="labeler: the single-network labeler (73 labels; per-part nets follow); aligner: the alignment net")
     train.add_argument("--out", required=True, help="folder for checkpoint.pt and config.json (resumed when present)")
     train.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA or ../shared/data)")
     train.add_argument("--steps", type=int, default=20000)
@@ -189,6 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
     evt.set_defaults(func=_eval_tracklets)
     evl = ev_sub.add_parser("label", help="label F1 and accuracy on held-out synthetic takes, with ablations")
     evl.add_argument("--model", required=True, help="a labeler checkpoint")
+    evl.add_argument("--aligner", help="an aligner checkpoint (default: no alignment)")
     evl.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA)")
     evl.add_argument("--profiles", nargs="+", default=["production", "grab"])
     evl.add_argument("--takes", type=int, default=4)
@@ -199,6 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("input")
     lab.add_argument("-o", "--output", required=True)
     lab.add_argument("--model", help="a labeler checkpoint (no default model ships yet)")
+    lab.add_argument("--aligner", help="an aligner checkpoint (default: no alignment)")
     lab.set_defaults(func=_label)
 
     info = sub.add_parser("info", help="summarise takes and captures (.npz take, .c3d, .bvh)")

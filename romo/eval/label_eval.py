@@ -19,7 +19,7 @@ ABLATIONS = {
 }
 
 
-def evaluate(net, marker_names, takes, parts: np.ndarray, configs=ABLATIONS) -> dict[str, dict[str, dict[str, float]]]:
+def evaluate(net, marker_names, takes, parts: np.ndarray, configs=ABLATIONS, aligner=None) -> dict[str, dict[str, dict[str, float]]]:
     """{config name: {'body'|'hands'|'all': label_scores}} over the points of all takes."""
     body = np.nonzero(parts == 0)[0]
     hands = np.nonzero(parts > 0)[0]
@@ -27,7 +27,7 @@ def evaluate(net, marker_names, takes, parts: np.ndarray, configs=ABLATIONS) -> 
     for name, cfg in configs.items():
         pred, true = [], []
         for take in takes:
-            lt = label_take(RawTake(take.points, take.offsets, take.rate), net, marker_names, cfg)
+            lt = label_take(RawTake(take.points, take.offsets, take.rate), net, marker_names, cfg, aligner)
             pred.append(lt.point_labels)
             true.append(take.labels)
         p, t = np.concatenate(pred), np.concatenate(true)

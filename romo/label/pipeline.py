@@ -27,9 +27,14 @@ class LabelConfig:
     tracklets: TrackletConfig = field(default_factory=TrackletConfig)
 
 
-def network_confidences(net, raw: RawTake, config: LabelConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Per-point confidences (P, L + 1) (last column: dustbin) and features (P, d), frame batch by frame batch."""
+def network_confidences(net, raw: RawTake, config: LabelConfig, aligner=None) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point confidences (P, L + 1) (last column: dustbin) and features (P, d), frame batch by frame batch.
+
+    With an aligner (AlignmentNet), each centred frame is turned by the inverse of its
+    predicted root rotation before labeling (RoMo Sec. 3.1)."""
     import torch
+
+    from romo.nets.align import rotation
 
     T, P = raw.n_frames, len(raw.points)
     conf, feats = None, None
@@ -42,7 +47,10 @@ def network_confidences(net, raw: RawTake, config: LabelConfig) -> tuple[np.ndar
         centre = np.where(mask[..., None], pts, 0).sum(1) / np.maximum(counts, 1)[:, None]
         pts = np.where(mask[..., None], pts - centre[:, None], 0).astype(np.float32)
         with torch.no_grad():
-            f, scores = net.scores(torch.from_numpy(pts), torch.from_numpy(mask))
+            x, m = torch.from_numpy(pts), torch.from_numpy(mask)
+            if aligner is not None:
+                x = torch.einsum("bji,bnj->bni", rotation(aligner(x, m)), x) * m[..., None]
+            f, scores = net.scores(x, m)
         log_p = kernels.sinkhorn_log(np.ascontiguousarray(scores.numpy()), float(net.dustbin.detach()), config.sinkhorn_iters, counts)
         L1 = log_p.shape[2]
         if conf is None:
@@ -56,10 +64,13 @@ def network_confidences(net, raw: RawTake, config: LabelConfig) -> tuple[np.ndar
     return conf, feats
 
 
-def label_take(raw: RawTake, net, marker_names, config: LabelConfig = LabelConfig()) -> LabeledTake:
-    """Labels a raw take with a trained LabelerNet over `marker_names` (its L labels)."""
+def label_take(raw: RawTake, net, marker_names, config: LabelConfig = LabelConfig(), aligner=None) -> LabeledTake:
+    """Labels a raw take with a trained LabelerNet over `marker_names` (its L labels),
+    aligning each frame first when an AlignmentNet is given."""
     names = tuple(marker_names)
-    conf, feats = network_confidences(net, raw, config)
+    if aligner is not None:
+        aligner.eval()
+    conf, feats = network_confidences(net, raw, config, aligner)
     if conf.shape[1] != len(names) + 1:
         raise ValueError(f"the network scores {conf.shape[1] - 1} labels, marker_names has {len(names)}")
     if config.use_tracklets:

@@ -28,8 +28,13 @@ from romo.train.split import split
 
 @dataclass(frozen=True)
 class LabelerTrainConfig:
-    """What a labeler training run does; saved with its checkpoints and weights."""
+    """What a training run does; saved with its checkpoints and weights.
 
+    task: "labeler" (LabelerNet over the 73 labels, weighted NLL through Sinkhorn) or
+    "aligner" (AlignmentNet towards the root rotation, RoMo Eq. 1).
+    """
+
+    task: str = "labeler"
     steps: int = 20000
     batch_frames: int = 32
     lr: float = 1e-3
@@ -51,6 +56,8 @@ class LabelerTrainConfig:
         for name in ("steps", "batch_frames", "width", "depth", "k", "frames_per_take", "batches_per_take", "val_every", "val_frames", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected >= 1, got {getattr(self, name)}")
+        if self.task not in ("labeler", "aligner"):
+            raise ValueError(f"LabelerTrainConfig.task: expected 'labeler' or 'aligner', got {self.task!r}")
         if self.align not in ("teacher", "none"):
             raise ValueError(f"LabelerTrainConfig.align: expected 'teacher' or 'none', got {self.align!r}")
 
@@ -91,9 +98,11 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     if cache.get("id") != take_id:
         cache["id"], cache["take"] = take_id, source.take(cfg.seed * 1_000_003 + take_id, cfg.profile, cfg.frames_per_take)
     b = sample_frames(cache["take"], source.template.layout.parts, cfg.batch_frames, np.random.default_rng([cfg.seed, step]))
-    # Teacher alignment (while no alignment net is trained) undoes the true root rotation.
-    pts = np.einsum("bji,bnj->bni", b.root_rot, b.points) if cfg.align == "teacher" else b.points
-    return torch.from_numpy(pts), torch.from_numpy(b.mask), torch.from_numpy(b.labels)
+    # Teacher alignment (while no alignment net is trained) undoes the true root rotation;
+    # the aligner always sees the cloud as captured.
+    teacher = cfg.align == "teacher" and cfg.task == "labeler"
+    pts = np.einsum("bji,bnj->bni", b.root_rot, b.points) if teacher else b.points
+    return torch.from_numpy(pts), torch.from_numpy(b.mask), torch.from_numpy(b.labels), torch.from_numpy(b.root_rot)
 
 
 def label_accuracy(log_p: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor) -> float:
@@ -111,15 +120,47 @@ def save_checkpoint(path: pathlib.Path, model, opt, step: int, cfg: LabelerTrain
     os.replace(tmp, path)
 
 
+def build_model(cfg: LabelerTrainConfig):
+    """The network a configuration trains (seeded by the caller)."""
+    from romo.nets.align import AlignmentNet
+
+    if cfg.task == "aligner":
+        return AlignmentNet(cfg.width, cfg.depth, cfg.k)
+    return LabelerNet(73, cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
+
+
+def _loss(model, batch, cfg: LabelerTrainConfig) -> torch.Tensor:
+    from romo.nets.align import alignment_loss
+
+    pts, mask, labels, root = batch
+    if cfg.task == "aligner":
+        return alignment_loss(model(pts, mask), root)
+    _, log_p = model(pts, mask)
+    return assignment_loss(log_p, labels, mask, cfg.null_weight)
+
+
+def _validate(model, batch, cfg: LabelerTrainConfig) -> dict:
+    from romo.nets.align import rotation
+
+    pts, mask, labels, root = batch
+    with torch.no_grad():
+        if cfg.task == "aligner":
+            R = rotation(model(pts, mask))
+            cos = ((torch.einsum("bij,bij->b", R, root) - 1) / 2).clamp(-1, 1)
+            return {"val_angle_deg": float(torch.rad2deg(torch.arccos(cos)).mean())}
+        _, lp = model(pts, mask)
+        return {"val_accuracy": label_accuracy(lp, labels, mask)}
+
+
 def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: pathlib.Path, resume: bool = True,
                   max_bodies: int | None = None, log=print) -> dict:
-    """Trains the single-network labeler (all 73 labels) and returns the last metrics.
+    """Trains the configured network (cfg.task) and returns the last metrics.
 
     out_dir gets checkpoint.pt (resumed from when present and `resume`) and config.json.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
-    model = LabelerNet(73, cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
+    model = build_model(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     ckpt = out_dir / "checkpoint.pt"
     step, metrics = 0, {}
@@ -140,20 +181,17 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     t0 = time.perf_counter()
     while step < cfg.steps:
         model.train()
-        pts, mask, labels = _batch(source, cfg, step, cache)
-        _, log_p = model(pts, mask)
-        loss = assignment_loss(log_p, labels, mask, cfg.null_weight)
+        loss = _loss(model, _batch(source, cfg, step, cache), cfg)
         opt.zero_grad()
         loss.backward()
         opt.step()
         step += 1
         if step % cfg.val_every == 0 or step == cfg.steps:
             model.eval()
-            with torch.no_grad():
-                _, lp = model(val_batch[0], val_batch[1])
-            metrics = {"step": step, "loss": float(loss.detach()), "val_accuracy": label_accuracy(lp, val_batch[2], val_batch[1]),
+            metrics = {"step": step, "loss": float(loss.detach()), **_validate(model, val_batch, cfg),
                        "steps_per_s": step / max(time.perf_counter() - t0, 1e-9)}
-            log(f"step {step}/{cfg.steps} loss {metrics['loss']:.4f} held-out accuracy {100 * metrics['val_accuracy']:.2f}%")
+            shown = " ".join(f"{k} {v:.4g}" for k, v in metrics.items() if k.startswith("val_"))
+            log(f"step {step}/{cfg.steps} loss {metrics['loss']:.4f} held-out {shown}")
         if step % cfg.checkpoint_every == 0 or step == cfg.steps:
             save_checkpoint(ckpt, model, opt, step, cfg, metrics)
     return metrics
