@@ -66,7 +66,7 @@ def _train(args: argparse.Namespace) -> int:
     if data is None:
         raise ValueError("training data not found: pass --data or set ROMO_SHARED_DATA")
     cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
-                             depth=args.depth, profile=args.profile, align=args.align, seed=args.seed)
+                             depth=args.depth, lr=args.lr, profile=args.profile, align=args.align, seed=args.seed)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -173,6 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--out", required=True, help="folder for checkpoint.pt and config.json (resumed when present)")
     train.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA or ../shared/data)")
     train.add_argument("--steps", type=int, default=20000)
+    train.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
     train.add_argument("--batch-frames", type=int, default=32)
     train.add_argument("--width", type=int, default=64)
     train.add_argument("--depth", type=int, default=2)

@@ -105,6 +105,22 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     return torch.from_numpy(pts), torch.from_numpy(b.mask), torch.from_numpy(b.labels), torch.from_numpy(b.root_rot)
 
 
+def _validation_batch(source: TakeSource, cfg: LabelerTrainConfig, n_takes: int = 4):
+    """val_frames frames drawn from n_takes held-out takes (one take alone would hold one heading)."""
+    per = max(1, cfg.val_frames // n_takes)
+    val_cfg = dataclasses.replace(cfg, batch_frames=per, seed=cfg.seed + 7919)
+    parts = [_batch(source, val_cfg, i * cfg.batches_per_take, {}) for i in range(n_takes)]
+    n = max(p[0].shape[1] for p in parts)
+
+    def pad(t, fill):
+        widths = [(0, 0)] * t.ndim
+        widths[1] = (0, n - t.shape[1])
+        return torch.from_numpy(np.pad(t.numpy(), widths, constant_values=fill))
+
+    return (torch.cat([pad(p[0], 0) for p in parts]), torch.cat([pad(p[1], False) for p in parts]),
+            torch.cat([pad(p[2], -1) for p in parts]), torch.cat([p[3] for p in parts]))
+
+
 def label_accuracy(log_p: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor) -> float:
     """Share of valid points whose arg-max column (dustbin = ghost) is their true label."""
     L = log_p.shape[2] - 1
@@ -175,8 +191,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies)
     val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies)
-    val_cfg = dataclasses.replace(cfg, batch_frames=cfg.val_frames, seed=cfg.seed + 7919)
-    val_batch = _batch(val_source, val_cfg, 0, {})
+    val_batch = _validation_batch(val_source, cfg)
     cache: dict = {}
     t0 = time.perf_counter()
     while step < cfg.steps:
