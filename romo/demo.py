@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from romo import kernels
+from romo.synth.rotations import axis_angle_to_matrix
 
 
 @dataclass(frozen=True)
@@ -95,10 +96,7 @@ def run_demo(cfg: DemoConfig = DemoConfig()) -> dict[str, float]:
     K = 52
     parents = np.array([-1] + [int(rng.integers(0, k)) for k in range(1, K)])
     offs = rng.normal(0, 0.1, (K, 3)).astype(np.float32)
-    angles = rng.normal(0, 0.5, (cfg.frames, K, 3))
-    rot = np.stack([kernels.twist_rotation(a / np.linalg.norm(a, axis=-1, keepdims=True),
-                                           np.stack([np.cos(np.linalg.norm(a, axis=-1)), np.sin(np.linalg.norm(a, axis=-1))], -1))
-                    for a in [angles]])[0].astype(np.float32)
+    rot = axis_angle_to_matrix(rng.normal(0, 0.5, (cfg.frames, K, 3))).astype(np.float32)
     trans = rng.normal(0, 1, (cfg.frames, 3)).astype(np.float32)
     _, joints = kernels.forward_kinematics(rot, trans, offs, parents)
     twist = np.tile(np.array([1.0, 0.0], np.float32), (cfg.frames, K, 1))

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from romo.bodies.skeleton import _as_names
+from romo.bodies.skeleton import _as_names, index_of
 
 PARTS = ("body", "left_hand", "right_hand")  # part ids 0, 1, 2
 
@@ -52,10 +52,7 @@ class MarkerLayout:
         return len(self.names)
 
     def index(self, name: str) -> int:
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise ValueError(f"no marker named {name!r}; markers: {', '.join(self.names)}") from None
+        return index_of(self.names, name, "marker")
 
     def part_indices(self, part: str) -> np.ndarray:
         """Indices of the markers of one part ('body', 'left_hand' or 'right_hand')."""

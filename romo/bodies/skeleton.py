@@ -8,6 +8,14 @@ import numpy as np
 from romo import kernels
 
 
+def index_of(names: tuple[str, ...], name: str, what: str) -> int:
+    """Position of `name` in `names`; ValueError listing them when absent (`what`: 'joint', 'marker')."""
+    try:
+        return names.index(name)
+    except ValueError:
+        raise ValueError(f"no {what} named {name!r}; {what}s: {', '.join(names)}") from None
+
+
 def _as_names(names, what: str) -> tuple[str, ...]:
     names = tuple(str(n) for n in names)
     if len(set(names)) != len(names):
@@ -70,10 +78,7 @@ class Skeleton:
         return len(self.names)
 
     def index(self, name: str) -> int:
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise ValueError(f"no joint named {name!r}; joints: {', '.join(self.names)}") from None
+        return index_of(self.names, name, "joint")
 
     def children(self, k: int) -> list[int]:
         return [int(c) for c in np.nonzero(self.parents == k)[0]]

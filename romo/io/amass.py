@@ -5,24 +5,16 @@ import os
 
 import numpy as np
 
-from romo import kernels
 from romo.bodies import Skeleton
 from romo.io.axes import Y_UP_TO_Z_UP
 from romo.synth.motion import Motion
+from romo.synth.rotations import axis_angle_to_matrix
 
 # The SMPL-H pelvis in the body model's rest coordinates, metres, for the mean
 # shape. SMPL turns the body about this point, so the pelvis lands at
 # trans + SMPLH_REST_PELVIS whatever the root rotation. Shape (betas) moves it
 # by a few millimetres, ignored here.
 SMPLH_REST_PELVIS = np.array([-0.0018, -0.2233, 0.0282])
-
-
-def axis_angle_to_matrix(aa: np.ndarray) -> np.ndarray:
-    """(..., 3) axis-angle vectors (radians) -> (..., 3, 3) rotations."""
-    aa = np.asarray(aa, np.float64)
-    angle = np.linalg.norm(aa, axis=-1)
-    cs = np.stack([np.cos(angle), np.sin(angle)], -1)
-    return kernels.twist_rotation(np.ascontiguousarray(aa), np.ascontiguousarray(cs))
 
 
 def read_amass(path: str | os.PathLike, skeleton: Skeleton) -> Motion:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from romo.bodies.skeleton import index_of
 from romo.io.axes import Y_UP_TO_Z_UP
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
@@ -63,10 +64,7 @@ class BvhMotion:
         return G, X
 
     def index(self, name: str) -> int:
-        try:
-            return self.names.index(name)
-        except ValueError:
-            raise ValueError(f"no joint named {name!r} in this BVH; joints: {', '.join(self.names)}") from None
+        return index_of(self.names, name, "joint")
 
 
 def euler_to_matrix(angles_deg: np.ndarray, order: str) -> np.ndarray:

@@ -50,6 +50,16 @@ def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
+def axis_angle_to_matrix(aa: np.ndarray) -> np.ndarray:
+    """(..., 3) axis-angle vectors (radians) -> (..., 3, 3) rotations (Rodrigues; zero: identity)."""
+    from romo import kernels
+
+    aa = np.asarray(aa, np.float64)
+    angle = np.linalg.norm(aa, axis=-1)
+    cs = np.stack([np.cos(angle), np.sin(angle)], -1)
+    return kernels.twist_rotation(np.ascontiguousarray(aa), np.ascontiguousarray(cs))
+
+
 MIRROR_X = np.diag([-1.0, 1.0, 1.0])  # the actor's left (+X) to right
 
 
