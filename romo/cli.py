@@ -145,6 +145,7 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `romo` argument parser: demo, synth, train, eval, label, info."""
     parser = argparse.ArgumentParser(prog="romo", description="Label and solve raw optical motion capture.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the kernels on a synthetic take and print what they measure")
@@ -215,6 +216,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Runs `romo` with argv; returns the exit status (1 and a message on bad input, no traceback)."""
     args = build_parser().parse_args(argv)
     frames = getattr(args, "frames", None)
     if frames is not None and frames < 1:

@@ -17,6 +17,8 @@ from romo.synth.rotations import axis_angle_to_matrix
 
 @dataclass(frozen=True)
 class DemoConfig:
+    """Size of the demo take: frames, markers, ghosts per frame, share of markers dropped, seed."""
+
     frames: int = 600
     markers: int = 73
     ghosts: int = 4

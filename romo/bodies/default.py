@@ -46,11 +46,13 @@ HAND_BREADTH = 0.047  # fraction of stature (metacarpal breadth)
 
 
 def joint_names() -> tuple[str, ...]:
+    """The 52 SMPL-H joint names in SMPL-H order (22 body joints, then 15 per hand)."""
     hands = tuple(f"{side}_{finger}{i}" for side in ("left", "right") for finger in FINGERS for i in (1, 2, 3))
     return BODY_JOINTS + hands
 
 
 def joint_parents() -> tuple[int, ...]:
+    """(52,) parent index of each SMPL-H joint (-1 for the pelvis), topological."""
     parents = list(BODY_PARENTS)
     for wrist in (20, 21):
         for _ in FINGERS:

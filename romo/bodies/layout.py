@@ -52,6 +52,7 @@ class MarkerLayout:
         return len(self.names)
 
     def index(self, name: str) -> int:
+        """Index of a marker by name (ValueError listing the markers when absent)."""
         return index_of(self.names, name, "marker")
 
     def part_indices(self, part: str) -> np.ndarray:

@@ -78,9 +78,11 @@ class Skeleton:
         return len(self.names)
 
     def index(self, name: str) -> int:
+        """Index of a joint by name (ValueError listing the joints when absent)."""
         return index_of(self.names, name, "joint")
 
     def children(self, k: int) -> list[int]:
+        """Indices of the joints whose parent is k, ascending."""
         return [int(c) for c in np.nonzero(self.parents == k)[0]]
 
     def rest_joints(self) -> np.ndarray:

@@ -64,6 +64,7 @@ class BvhMotion:
         return G, X
 
     def index(self, name: str) -> int:
+        """Index of a joint of the file by name (ValueError listing them when absent)."""
         return index_of(self.names, name, "joint")
 
 

@@ -74,6 +74,7 @@ PROFILES = {
 
 
 def profile(name_or_profile) -> CorruptionProfile:
+    """A CorruptionProfile, or the named one of PROFILES (ValueError for an unknown name)."""
     if isinstance(name_or_profile, CorruptionProfile):
         return name_or_profile
     if name_or_profile not in PROFILES:

@@ -47,6 +47,7 @@ class OcclusionStats:
         return h / h.sum()
 
     def mean_gap(self, i: int) -> float:
+        """Mean occlusion gap of marker i, frames."""
         pmf = self.gap_pmf(i)
         return float((pmf * np.arange(len(pmf))).sum())
 

@@ -64,6 +64,7 @@ class SynthTake:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> SynthTake:
+        """Reads a take written by save (ValueError for any other file)."""
         with np.load(path, allow_pickle=False) as f:
             if "kind" not in f.files or str(f["kind"]) != "romo.synth_take":
                 raise ValueError(f"{path}: not a romo synthetic take")

@@ -83,6 +83,7 @@ class TakeSource:
         self.stats = OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
 
     def take(self, seed: int, profile: str, n_frames: int):
+        """A SynthTake of at most n_frames from a random full-body motion, reproducible from seed."""
         rng = np.random.default_rng(seed)
         motion = random_full_body_motion(self.template.skeleton, self.bodies, self.hands, rng)
         if motion.n_frames > n_frames:
@@ -130,6 +131,7 @@ def label_accuracy(log_p: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor
 
 
 def save_checkpoint(path: pathlib.Path, model, opt, step: int, cfg: LabelerTrainConfig, metrics: dict) -> None:
+    """Writes model, optimiser, step, configuration and metrics whole (temporary file, then renamed)."""
     tmp = path.with_suffix(".tmp")
     torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
                 "config": dataclasses.asdict(cfg), "metrics": metrics}, tmp)
