@@ -1,10 +1,11 @@
-"""Frames per second of the whole labeling stage (network, Sinkhorn, tracklets, labels).
+"""Frames per second of the whole labeling stage (networks, Sinkhorn, tracklets, labels).
 
-    python benchmarks/bench_label.py [--quick] [--width 64] [--depth 2]
+    python benchmarks/bench_label.py [--quick] [--model PATH | --untrained]
 
-Runs romo.label.pipeline.label_take with a LabelerNet of the given size (the
-weights do not change the speed) on a synthetic 73-marker take with ghosts, on
-2 threads, and prints the stages' times. Target: >= 2,000 frames/s.
+Runs romo.labeling.pipeline.label_take with the default model (or --model; --untrained:
+freshly initialised networks of the default sizes, when no model is at hand) on a
+synthetic 73-marker take with ghosts, on 2 threads, and prints the time of the
+networks with their Sinkhorn and of the whole stage. Target: >= 2,000 frames/s.
 """
 from __future__ import annotations
 
@@ -19,8 +20,8 @@ import torch  # noqa: E402
 
 from romo import kernels  # noqa: E402
 from romo.bodies import default_template  # noqa: E402
-from romo.label.pipeline import LabelConfig, label_take, network_confidences  # noqa: E402
-from romo.nets.labeler import LabelerNet  # noqa: E402
+from romo.labeling.pipeline import LabelConfig, label_take, network_confidences  # noqa: E402
+from romo.labeling.model import LabelingModel, load_model  # noqa: E402
 from romo.synth.corrupt import CorruptionProfile  # noqa: E402
 from romo.synth.motion import Motion  # noqa: E402
 from romo.synth.takes import make_take  # noqa: E402
@@ -30,8 +31,8 @@ from romo.takes import RawTake  # noqa: E402
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--width", type=int, default=64)
-    ap.add_argument("--depth", type=int, default=2)
+    ap.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
+    ap.add_argument("--untrained", action="store_true", help="untrained networks of the default sizes")
     args = ap.parse_args(argv)
     torch.set_num_threads(2)
     kernels.set_num_threads(2)
@@ -46,18 +47,18 @@ def main(argv=None):
     prof = CorruptionProfile(body_occlusion=0, hand_occlusion=0, duplicate_rate=2, reflection_rate=2, static_ghosts=3)
     take = make_take(t, motion, prof, seed=0)
     raw = RawTake(take.points, take.offsets, take.rate)
-    torch.manual_seed(0)
-    net = LabelerNet(73, width=args.width, depth=args.depth)
+    model = LabelingModel.untrained() if args.untrained else load_model(args.model)
+    sizes = ",".join(f"{n}:{c['width']}x{c['depth']}" for n, c in model.configs.items())
     cfg = LabelConfig()
-    label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), net, t.layout.names, cfg)  # warm up
+    label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), model, cfg)  # warm up
     t0 = time.perf_counter()
-    conf, feats = network_confidences(net, raw, cfg)
+    network_confidences(model, raw, cfg)
     t_net = time.perf_counter() - t0
     t0 = time.perf_counter()
-    label_take(raw, net, t.layout.names, cfg)
+    label_take(raw, model, cfg)
     t_all = time.perf_counter() - t0
     ppf = len(raw.points) / raw.n_frames
-    print(f"bench=label frames={frames} points_per_frame={ppf:.1f} width={args.width} depth={args.depth} "
+    print(f"bench=label frames={frames} points_per_frame={ppf:.1f} nets={sizes} "
           f"network_and_sinkhorn_s={t_net:.3f} whole_stage_s={t_all:.3f} frames_per_s={frames / t_all:.0f} "
           f"target=2000 met={'yes' if frames / t_all >= 2000 else 'no'}", flush=True)
 

@@ -1,3 +1,30 @@
-"""romo: labeling and solving of raw optical motion capture (RoMo, Pan et al. 2024)."""
+"""romo: labeling and solving of raw optical motion capture (RoMo, Pan et al. 2024).
+
+romo.label(raw_take) labels a RawTake with the default model; the stages live in
+romo.labeling, the networks in romo.nets, the compiled kernels in romo.kernels.
+"""
 
 __version__ = "0.1.0"
+
+
+def label(raw_take, model=None, config=None):
+    """Labels a raw take: RawTake (points (P, 3) float32 metres, offsets (T + 1,), rate Hz)
+    -> LabeledTake (markers (T, N, 3) metres with NaN where unseen, the label of every
+    point (-1 ghost), per-point confidences).
+
+    model: a LabelingModel or the path of one (None: the default model shipped with
+    romo); config: a romo.labeling.pipeline.LabelConfig (None: the defaults).
+    """
+    import os
+
+    from romo.labeling.model import LabelingModel, load_model
+    from romo.labeling.pipeline import LabelConfig, label_take
+    from romo.takes import RawTake
+
+    if not isinstance(raw_take, RawTake):
+        raise ValueError(f"raw_take: expected a romo.takes.RawTake, got {type(raw_take).__name__}")
+    if model is None or isinstance(model, (str, os.PathLike)):
+        model = load_model(model)
+    elif not isinstance(model, LabelingModel):
+        raise ValueError(f"model: expected a LabelingModel, a path or None, got {type(model).__name__}")
+    return label_take(raw_take, model, config or LabelConfig())

@@ -8,7 +8,7 @@ import sys
 def _demo(args: argparse.Namespace) -> int:
     from romo.demo import DemoConfig, run_demo
 
-    run_demo(DemoConfig(frames=args.frames, seed=args.seed))
+    run_demo(DemoConfig(frames=args.frames, seed=args.seed, output=args.output))
     return 0
 
 
@@ -65,8 +65,13 @@ def _train(args: argparse.Namespace) -> int:
     data = pathlib.Path(args.data) if args.data else shared_data_dir()
     if data is None:
         raise ValueError("training data not found: pass --data or set ROMO_SHARED_DATA")
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
-                             depth=args.depth, lr=args.lr, profile=args.profile, align=args.align, seed=args.seed)
+                             depth=args.depth, lr=args.lr, profile=args.profile, align=args.align, seed=args.seed,
+                             grad_clip=args.grad_clip, hand_placement=args.hand_placement)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -77,7 +82,7 @@ def _eval_tracklets(args: argparse.Namespace) -> int:
 
     from romo.eval.metrics import shuffled_cloud, tracklet_purity
     from romo.io.c3d import read_c3d
-    from romo.label.tracklets import TrackletConfig, tracklets_of
+    from romo.labeling.tracklets import TrackletConfig, tracklets_of
 
     cfg = TrackletConfig(window_s=args.window_s, th_pos=args.th_pos)
     print(f"# tracklets from positions only: window {cfg.window_s:.4g} s, th_pos {cfg.th_pos:g} m")
@@ -97,20 +102,17 @@ def _label(args: argparse.Namespace) -> int:
     import os
 
     from romo.io.c3d import read_c3d, write_c3d
-    from romo.label.model import load_aligner, load_labeler
-    from romo.label.pipeline import label_take
+    from romo.labeling.model import load_model
+    from romo.labeling.pipeline import label_take
     from romo.takes import RawTake
 
-    if not args.model:
-        raise ValueError("no trained default model ships with this romo yet: pass --model CHECKPOINT (from `romo train labeler`)")
     if os.path.abspath(args.input) == os.path.abspath(args.output):
         raise ValueError("the output must not overwrite the input file")
-    net, names = load_labeler(args.model)
-    aligner = load_aligner(args.aligner) if args.aligner else None
+    model = load_model(args.model)
     cap = read_c3d(args.input)
     points, offsets = cap.raw_cloud()
-    labeled = label_take(RawTake(points, offsets, cap.rate), net, names, aligner=aligner)
-    write_c3d(args.output, names, labeled.markers, cap.rate)
+    labeled = label_take(RawTake(points, offsets, cap.rate), model)
+    write_c3d(args.output, model.marker_names, labeled.markers, cap.rate)
     seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
     print(f"{args.output}: {cap.n_frames} frames, {len(points)} points, {100 * seen:.1f}% labeled")
     return 0
@@ -120,19 +122,35 @@ def _eval_label(args: argparse.Namespace) -> int:
     import pathlib
 
     from romo.data import shared_data_dir
-    from romo.eval.label_eval import evaluate, format_table, held_out_takes
-    from romo.label.model import load_aligner, load_labeler
+    from romo.eval.label_eval import ABLATIONS, BASELINE, evaluate, format_table, held_out_takes
+    from romo.labeling.model import load_model
 
     data = pathlib.Path(args.data) if args.data else shared_data_dir()
     if data is None:
         raise ValueError("data not found: pass --data or set ROMO_SHARED_DATA")
-    net, names = load_labeler(args.model)
-    aligner = load_aligner(args.aligner) if args.aligner else None
+    model = load_model(args.model)
+    baseline = load_model(args.baseline) if args.baseline else None
     for profile in args.profiles:
         template, takes = held_out_takes(data, profile, args.takes, args.frames)
-        print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames, "
-              f"{'aligned by ' + args.aligner if aligner else 'no alignment'}")
-        print(format_table(evaluate(net, names, takes, template.layout.parts, aligner=aligner)))
+        print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames "
+              f"({sum(len(t.points) for t in takes)} points)")
+        results = evaluate(model, takes, template.layout.parts, ABLATIONS)
+        if baseline is not None:
+            results.update(evaluate(baseline, takes, template.layout.parts, BASELINE))
+        print(format_table(results), flush=True)
+    return 0
+
+
+def _bundle(args: argparse.Namespace) -> int:
+    import json
+
+    from romo.labeling.model import LabelingModel
+
+    info = json.loads(args.info) if args.info else {}
+    model = LabelingModel.from_checkpoints(info, aligner=args.aligner, segmenter=args.segmenter, body=args.body,
+                                           hand=args.hand, whole=args.whole)
+    model.save(args.output)
+    print(f"{args.output}: {', '.join(n for n in model.NETS if getattr(model, n) is not None)}")
     return 0
 
 
@@ -148,8 +166,9 @@ def build_parser() -> argparse.ArgumentParser:
     """The `romo` argument parser: demo, synth, train, eval, label, info."""
     parser = argparse.ArgumentParser(prog="romo", description="Label and solve raw optical motion capture.")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run the kernels on a synthetic take and print what they measure")
-    demo.add_argument("--frames", type=int, default=600, help="frames in the synthetic take (default 600)")
+    demo = sub.add_parser("demo", help="label a synthetic take with the default model and score it against its truth")
+    demo.add_argument("--frames", type=int, default=1200, help="frames in the synthetic take, 120 Hz (default 1200)")
+    demo.add_argument("-o", "--output", help="also write the labeled take to this C3D file")
     demo.add_argument("--seed", type=int, default=0)
     demo.set_defaults(func=_demo)
 
@@ -169,8 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
     synth.set_defaults(func=_synth)
 
     train = sub.add_parser("train", help="train a network on synthetic takes made on the fly")
-    train.add_argument("what", choices=["labeler", "aligner"],
-                       help="labeler: the single-network labeler (73 labels; per-part nets follow); aligner: the alignment net")
+    train.add_argument("what", choices=["aligner", "segmenter", "body", "hand", "labeler"],
+                       help="which network: the staged model's aligner, segmenter, body or hand net, or labeler (one net over all 73 labels)")
     train.add_argument("--out", required=True, help="folder for checkpoint.pt and config.json (resumed when present)")
     train.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA or ../shared/data)")
     train.add_argument("--steps", type=int, default=20000)
@@ -178,7 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--batch-frames", type=int, default=32)
     train.add_argument("--width", type=int, default=64)
     train.add_argument("--depth", type=int, default=2)
-    train.add_argument("--profile", default="production", choices=["production", "grab", "clean"])
+    train.add_argument("--profile", default="production", choices=["production", "grab", "clean", "mixed"],
+                       help="corruption profile of the training takes (mixed: production and grab alternate)")
+    train.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    train.add_argument("--grad-clip", type=float, default=1.0, help="clip gradients to this norm (0: no clipping)")
+    train.add_argument("--hand-placement", type=float, help="actors' hand-marker placement noise, metres (default: the template's)")
     train.add_argument("--align", default="teacher", choices=["teacher", "none"],
                        help="undo the true root rotation (teacher) or learn yaw invariance (none)")
     train.add_argument("--seed", type=int, default=0)
@@ -194,8 +217,8 @@ def build_parser() -> argparse.ArgumentParser:
     evt.add_argument("--seed", type=int, default=0)
     evt.set_defaults(func=_eval_tracklets)
     evl = ev_sub.add_parser("label", help="label F1 and accuracy on held-out synthetic takes, with ablations")
-    evl.add_argument("--model", required=True, help="a labeler checkpoint")
-    evl.add_argument("--aligner", help="an aligner checkpoint (default: no alignment)")
+    evl.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
+    evl.add_argument("--baseline", help="a single-network labeling model to compare in the same run (SOMA-like row)")
     evl.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA)")
     evl.add_argument("--profiles", nargs="+", default=["production", "grab"])
     evl.add_argument("--takes", type=int, default=4)
@@ -205,9 +228,16 @@ def build_parser() -> argparse.ArgumentParser:
     lab = sub.add_parser("label", help="label a raw C3D capture (writes a labeled C3D)")
     lab.add_argument("input")
     lab.add_argument("-o", "--output", required=True)
-    lab.add_argument("--model", help="a labeler checkpoint (no default model ships yet)")
-    lab.add_argument("--aligner", help="an aligner checkpoint (default: no alignment)")
+    lab.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
     lab.set_defaults(func=_label)
+
+    bun = sub.add_parser("bundle", help="bundle `romo train` checkpoints into one labeling model file")
+    for net in ("aligner", "segmenter", "body", "hand"):
+        bun.add_argument(f"--{net}", help=f"the {net} checkpoint")
+    bun.add_argument("--whole", help="a `romo train labeler` checkpoint (single-network model instead of the staged nets)")
+    bun.add_argument("--info", help="JSON object of metadata to store (commands, data split...)")
+    bun.add_argument("-o", "--output", required=True)
+    bun.set_defaults(func=_bundle)
 
     info = sub.add_parser("info", help="summarise takes and captures (.npz take, .c3d, .bvh)")
     info.add_argument("files", nargs="+")

@@ -84,3 +84,19 @@ def pad_ragged(values: np.ndarray, offsets: np.ndarray, fill: float = 0.0) -> tu
     rows = np.arange(len(values)) - np.repeat(offsets[:-1], counts)
     padded[np.repeat(np.arange(T), counts), rows] = values
     return padded, counts
+
+
+def repack(points: np.ndarray, keep: np.ndarray, *per_point: np.ndarray, fill=(0, -1)) -> tuple[np.ndarray, ...]:
+    """Keeps the points where keep (B, n) is True, packed to the front of a new padded batch.
+
+    Returns (points (B, m, 3), mask (B, m), *per_point arrays (B, m) filled with `fill[i]`)
+    with m the largest kept count (at least 1)."""
+    order = np.argsort(~keep, axis=1, kind="stable")
+    count = keep.sum(1)
+    m = max(1, int(count.max()) if len(count) else 1)
+    order = order[:, :m]
+    mask = np.arange(m)[None] < count[:, None]
+    out = [np.where(mask[..., None], np.take_along_axis(points, order[..., None], 1), 0).astype(points.dtype), mask]
+    for arr, f in zip(per_point, fill[1:] + (fill[-1],) * len(per_point)):
+        out.append(np.where(mask, np.take_along_axis(arr, order, 1), f))
+    return tuple(out)

@@ -6,20 +6,51 @@ from romo.cli import main
 from romo.demo import DemoConfig, run_demo
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+BODY_F1_FLOOR = 0.5
 
 
-def test_demo_figures(capsys):
-    figures = run_demo(DemoConfig(frames=120, seed=3))
-    assert figures["fk_ik_max_error_m"] < 1e-5  # FK(IK(J)) reproduces J (float32)
-    assert figures["tracklet_accuracy"] > figures["per_frame_accuracy"] - 0.02
-    assert figures["tracklet_accuracy"] > 0.9
-    assert "hybrid IK" in capsys.readouterr().out
+def test_demo_labels_a_take_with_the_default_model(capsys, tmp_path):
+    from romo.io.c3d import read_c3d
+
+    out = tmp_path / "demo.c3d"
+    figures = run_demo(DemoConfig(frames=240, seed=3, output=str(out)))
+    for key in ("body_f1", "body_accuracy", "hand_f1", "hand_accuracy"):
+        assert 0 <= figures[key] <= 1
+    assert figures["body_f1"] > BODY_F1_FLOOR  # far below the targets, but not chance
+    assert figures["frames_per_s"] > 0
+    printed = capsys.readouterr().out
+    assert "labeled by the default model" in printed and "body:  F1" in printed
+    assert read_c3d(out).n_frames == 240
+
+
+def test_demo_runs_without_the_shared_data(monkeypatch, capsys):
+    monkeypatch.setenv("ROMO_SHARED_DATA", "/nonexistent")
+    monkeypatch.setattr("romo.data.shared_data_dir", lambda: None)
+    figures = run_demo(DemoConfig(frames=60, seed=1))
+    assert "procedural motion" in capsys.readouterr().out and 0 <= figures["hand_f1"] <= 1
 
 
 def test_cli_demo_and_bad_arguments(capsys):
     assert main(["demo", "--frames", "30"]) == 0
     assert main(["demo", "--frames", "0"]) == 2
     assert "--frames must be >= 1" in capsys.readouterr().err
+
+
+def test_romo_label_function_checks_its_input(tmp_path):
+    import numpy as np
+    import pytest
+
+    import romo
+    from romo.takes import RawTake
+
+    raw = RawTake(np.zeros((0, 3), np.float32), np.zeros(3, np.int64), 120.0)
+    assert romo.label(raw).markers.shape == (2, 73, 3)
+    with pytest.raises(ValueError, match="RawTake"):
+        romo.label(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="LabelingModel"):
+        romo.label(raw, model=42)
+    with pytest.raises(ValueError, match="no such labeling model"):
+        romo.label(raw, model=tmp_path / "none.pt")
 
 
 def test_benchmark_script_prints_one_line_per_kernel():

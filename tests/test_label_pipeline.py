@@ -3,109 +3,158 @@ import pytest
 import torch
 
 from romo.bodies import default_template
-from romo.label.pipeline import LabelConfig, label_take
-from romo.nets.labeler import LabelerNet
-from romo.synth.motion import Motion
-from romo.synth.takes import make_take
+from romo.labeling.hands import HandRig
+from romo.labeling.model import LabelingModel, load_model
+from romo.labeling.pipeline import LabelConfig, label_take
 from romo.takes import RawTake
+from tests_helpers import still_take
 
+class _Lookup(torch.nn.Module):
+    """Finds each input point in a table of known positions (within 0.1 mm) and answers
+    with its true label; -1 where the point is not in the table."""
 
-class OracleNet(torch.nn.Module):
-    """Scores that know the truth (for testing the pipeline around the network): a point's
-    true label scores high, a ghost scores low everywhere."""
-
-    def __init__(self, truth_of_points, n_labels):
+    def __init__(self, table_points, table_labels):
         super().__init__()
-        self.truth = truth_of_points  # dict: rounded position -> label
-        self.n = n_labels
+        self.table = torch.from_numpy(np.asarray(table_points, np.float32))
+        self.table_labels = torch.from_numpy(np.asarray(table_labels, np.int64))
         self.dustbin = torch.tensor(0.0)
+        self.width = 4
+
+    def lookup(self, points):
+        d = torch.cdist(points.reshape(-1, 3), self.table, compute_mode="donot_use_mm_for_euclid_dist")
+        dist, idx = d.min(1)
+        return torch.where(dist < 1e-4, self.table_labels[idx], torch.full_like(idx, -1)).view(points.shape[:2])
+
+
+class OracleSegmenter(_Lookup):
+    def __init__(self, table_points, table_labels, parts):
+        super().__init__(table_points, table_labels)
+        self.parts = torch.from_numpy(np.asarray(parts, np.int64))
+
+    def forward(self, points, mask):
+        lab = self.lookup(points)
+        part = torch.where(lab >= 0, self.parts[lab.clamp(min=0)], torch.full_like(lab, 3))
+        return torch.nn.functional.one_hot(part, 4).float() * 10
+
+
+class OracleLabeler(_Lookup):
+    """Scores 12 for the true label (table), -4 elsewhere (sure enough to beat the dustbin)."""
+
+    def __init__(self, table_points, table_labels, n_labels):
+        super().__init__(table_points, table_labels)
+        self.n = n_labels
 
     def scores(self, points, mask):
-        B, n, _ = points.shape
-        s = torch.full((B, n, self.n), -4.0)
-        for b in range(B):
-            for i in range(int(mask[b].sum())):
-                lab = self.truth[b][i]
-                if lab >= 0:
-                    s[b, i, lab] = 6.0
-        return torch.zeros(B, n, 4), s
+        lab = self.lookup(points)
+        s = torch.full(points.shape[:2] + (self.n,), -4.0)
+        real = (lab >= 0) & (lab < self.n)
+        s[real] = torch.where(torch.nn.functional.one_hot(lab[real], self.n) > 0, 12.0, -4.0)
+        return torch.zeros(points.shape[:2] + (self.width,)), s
 
 
-def still_take(frames=40, profile="clean", **kw):
-    t = default_template()
-    motion = Motion(np.tile(np.eye(3, dtype=np.float32), (frames, 52, 1, 1)), np.zeros((frames, 3), np.float32), 120.0)
-    return t, make_take(t, motion, profile, seed=0, sample_actor=False, **kw)
+def oracle_model(take):
+    """Oracle nets for the staged pipeline on a still take (turned about the vertical). The segmenter and the
+    body net know the centred frames' points; the hand net knows only the rest fingers in
+    the hand frame, so it labels right only if hand frames and mirroring are right."""
+    lay = default_template().layout
+    rig = HandRig.from_layout(lay)
+    centred, labels = [], []
+    for f in range(take.n_frames):
+        pts = take.points[take.offsets[f]:take.offsets[f + 1]]
+        centred.append(pts - pts.mean(0, dtype=np.float32))
+        labels.append(take.labels[take.offsets[f]:take.offsets[f + 1]])
+    centred, labels = np.concatenate(centred), np.concatenate(labels)
+    fingers = lay.rest_positions[rig.finger_index["right"]] - rig.centre
+    return LabelingModel(lay.names, segmenter=OracleSegmenter(centred, labels, lay.parts),
+                         body=OracleLabeler(centred, np.where(labels < 53, labels, -1), 53),
+                         hand=OracleLabeler(fingers, np.arange(10), 10))
 
 
-def padded_truth(take, batch):
-    out = []
-    for t in range(0, take.n_frames, batch):
-        for f in range(t, min(take.n_frames, t + batch)):
-            out.append(take.labels[take.offsets[f]:take.offsets[f + 1]].tolist())
-    return out
-
-
-def test_pipeline_with_an_oracle_recovers_the_truth():
-    t, take = still_take()
-    raw = RawTake(take.points, take.offsets, take.rate)
-    cfg = LabelConfig(batch_frames=16, use_features=False)
-    net = OracleNet(padded_truth(take, 16), 73)
-    # the oracle indexes frames globally: shift its table per batch
-    net_batches = iter(range(0, take.n_frames, 16))
-    orig = net.scores
-
-    def scores(points, mask):
-        start = next(net_batches)
-        table, net.truth = net.truth, net.truth[start:]
-        try:
-            return orig(points, mask)
-        finally:
-            net.truth = table
-
-    net.scores = scores
-    out = label_take(raw, net, t.layout.names, cfg)
+@pytest.mark.parametrize("batch_frames", [16, 256])
+def test_staged_pipeline_with_oracle_nets_recovers_the_truth(batch_frames):
+    take = still_take()
+    assert (take.labels < 0).any() and (take.labels >= 53).any()
+    assert abs(np.arctan2(take.local_rot[0, 0, 1, 0], take.local_rot[0, 0, 0, 0])) > 0.5  # turned: hand frames matter
+    out = label_take(RawTake(take.points, take.offsets, take.rate), oracle_model(take),
+                     LabelConfig(batch_frames=batch_frames, use_features=False))
     np.testing.assert_array_equal(out.point_labels, take.labels)
     np.testing.assert_allclose(out.markers, take.labeled, atol=1e-6)
     assert (out.point_confidence > 0.5).all()
 
 
-def test_pipeline_shapes_and_constraints_with_an_untrained_net(rng):
-    t, take = still_take(frames=30)
+def test_hand_labels_need_the_hand_frames():
+    # The same oracle without the body net's wrist markers (all scored as ghosts): every
+    # hand frame is missing, the turned clouds are only centred, and the fingers are not found.
+    take = still_take(frames=5)
+    model = oracle_model(take)
+    model.body.table_labels = torch.where(torch.isin(model.body.table_labels, torch.tensor([25, 26, 27, 28, 16, 15, 17, 18])),
+                                          -1, model.body.table_labels)
+    out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(use_tracklets=False))
+    hands = take.labels >= 53
+    assert (out.point_labels[hands] != take.labels[hands]).mean() > 0.5
+
+
+@pytest.mark.parametrize("staged", [True, False])
+def test_untrained_models_keep_the_output_contract(staged, tmp_path):
+    take = still_take(frames=30)
     raw = RawTake(take.points, take.offsets, take.rate)
-    torch.manual_seed(0)
-    net = LabelerNet(73, width=16, depth=1, k=4)
+    model = LabelingModel.untrained(staged=staged, sizes={n: (16, 1) for n in LabelingModel.NETS})
+    nets = [getattr(model, n) for n in ("body", "hand", "whole") if getattr(model, n) is not None]
     with torch.no_grad():
-        net.labels.mul_(50.0)  # peaked scores: the untrained net commits to (wrong) labels
+        for net in nets:
+            net.labels.mul_(50.0)  # peaked scores and a poor dustbin: the untrained
+            net.dustbin.fill_(-20.0)  # nets commit to (wrong) labels
     for cfg in (LabelConfig(batch_frames=7), LabelConfig(batch_frames=7, use_tracklets=False)):
-        out = label_take(raw, net, t.layout.names, cfg)
+        out = label_take(raw, model, cfg)
         assert out.markers.shape == (30, 73, 3) and out.point_labels.shape == (len(raw.points),)
         frame = np.repeat(np.arange(30), np.diff(raw.offsets))
         real = out.point_labels >= 0
         pairs = list(zip(frame[real], out.point_labels[real]))
         assert len(pairs) == len(set(pairs)) and real.any()  # no label twice in a frame
         assert np.isfinite(out.point_confidence).all()
-    with pytest.raises(ValueError, match="labels"):
-        label_take(raw, net, t.layout.names[:5])
-    with pytest.raises(ValueError, match="offsets"):
-        RawTake(raw.points, raw.offsets[:-1], 120.0)
+    model.save(tmp_path / "m.pt")
+    again = label_take(raw, load_model(tmp_path / "m.pt"), LabelConfig(batch_frames=7))
+    np.testing.assert_array_equal(again.point_labels, label_take(raw, model, LabelConfig(batch_frames=7)).point_labels)
+
+
+def test_empty_frames_and_an_empty_take():
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS})
+    take = still_take(frames=6)
+    off = take.offsets.copy()
+    # frames 2 and 3 emptied
+    keep = np.ones(len(take.points), bool)
+    keep[off[2]:off[4]] = False
+    counts = np.diff(off)
+    counts[2:4] = 0
+    raw = RawTake(take.points[keep], np.r_[0, np.cumsum(counts)], take.rate)
+    out = label_take(raw, model, LabelConfig(batch_frames=2))
+    assert np.isnan(out.markers[2:4]).all() and out.point_labels.shape == (keep.sum(),)
+    empty = label_take(RawTake(np.zeros((0, 3), np.float32), np.zeros(4, np.int64), 120.0), model)
+    assert empty.markers.shape == (3, 73, 3) and len(empty.point_labels) == 0
+
+
+def test_model_files_fail_clearly(tmp_path):
+    (tmp_path / "x.pt").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="cannot read"):
+        load_model(tmp_path / "x.pt")
+    torch.save({"a": 1}, tmp_path / "y.pt")
+    with pytest.raises(ValueError, match="not a romo labeling model"):
+        load_model(tmp_path / "y.pt")
+    with pytest.raises(ValueError, match="no such labeling model"):
+        load_model(tmp_path / "none.pt")
+    with pytest.raises(ValueError, match="needs segmenter, body and hand"):
+        LabelingModel(default_template().layout.names, body=torch.nn.Linear(1, 1))
 
 
 @pytest.fixture
-def tiny_checkpoint(tmp_path):
-    import dataclasses
-
-    from romo.train.loop import LabelerTrainConfig
-
-    cfg = LabelerTrainConfig(width=16, depth=1, k=4, sinkhorn_iters=5)
-    torch.manual_seed(0)
-    net = LabelerNet(73, 16, 1, 4, 5)
+def tiny_model_file(tmp_path):
     path = tmp_path / "tiny.pt"
-    torch.save({"model": net.state_dict(), "config": dataclasses.asdict(cfg), "step": 0, "metrics": {}}, path)
+    LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}).save(path)
     return path
 
 
 @pytest.mark.shared_data
-def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_checkpoint, tmp_path, capsys):
+def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_path, capsys):
     import os
 
     from romo.cli import main
@@ -115,33 +164,24 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_checkpoint, tmp_p
         src = shared_data / "c3d" / "raw" / name
         before = os.stat(src).st_mtime_ns
         out = tmp_path / name
-        assert main(["label", str(src), "-o", str(out), "--model", str(tiny_checkpoint)]) == 0
+        assert main(["label", str(src), "-o", str(out), "--model", str(tiny_model_file)]) == 0
         cap = read_c3d(out)
         assert len(cap.marker_names) == 73 and cap.n_frames == read_c3d(src).n_frames
         assert os.stat(src).st_mtime_ns == before
-    assert main(["label", str(src), "-o", str(src), "--model", str(tiny_checkpoint)]) == 1
-    assert main(["label", str(src), "-o", str(tmp_path / "x.c3d")]) == 1
-    assert "no trained default model" in capsys.readouterr().err
+    assert main(["label", str(src), "-o", str(src), "--model", str(tiny_model_file)]) == 1
+    assert main(["label", str(src), "-o", str(tmp_path / "x.c3d"), "--model", str(tmp_path / "none.pt")]) == 1
+    assert "no such labeling model" in capsys.readouterr().err
 
 
 @pytest.mark.shared_data
-def test_romo_eval_label_prints_the_tables(shared_data, tiny_checkpoint, capsys):
+def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_path, capsys):
     from romo.cli import main
 
-    assert main(["eval", "label", "--model", str(tiny_checkpoint), "--data", str(shared_data), "--profiles", "production",
-                 "--takes", "1", "--frames", "40"]) == 0
+    whole = tmp_path / "whole.pt"
+    LabelingModel.untrained(staged=False, aligner=False, sizes={"whole": (16, 1)}).save(whole)
+    assert main(["eval", "label", "--model", str(tiny_model_file), "--baseline", str(whole), "--data", str(shared_data),
+                 "--profiles", "production", "--takes", "1", "--frames", "40"]) == 0
     out = capsys.readouterr().out
-    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=0", "q=2"):
+    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=0", "q=2", "SOMA-like"):
         assert row in out
     assert "body F1" in out and "hand F1" in out
-
-
-def test_load_labeler_errors(tmp_path):
-    from romo.label.model import load_labeler
-
-    (tmp_path / "x.pt").write_bytes(b"junk")
-    with pytest.raises(ValueError, match="cannot read"):
-        load_labeler(tmp_path / "x.pt")
-    torch.save({"a": 1}, tmp_path / "y.pt")
-    with pytest.raises(ValueError, match="not a romo labeler"):
-        load_labeler(tmp_path / "y.pt")

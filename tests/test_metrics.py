@@ -37,7 +37,7 @@ def test_shuffled_cloud(rng):
 
 
 def test_tracklet_config_scales_with_rate():
-    from romo.label.tracklets import TrackletConfig
+    from romo.labeling.tracklets import TrackletConfig
 
     cfg = TrackletConfig(window_s=1 / 60)
     assert cfg.window(240) == 4 and cfg.window(120) == 2 and cfg.window(30) == 1

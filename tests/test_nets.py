@@ -52,6 +52,25 @@ def test_alignment_loss_and_projection():
     assert net(torch.randn(2, 10, 3), torch.ones(2, 10, dtype=torch.bool)).shape == (2, 3, 3)
 
 
+def test_alignment_net_is_rotation_equivariant_and_ignores_order_and_padding(batch):
+    from romo.synth.rotations import axis_angle_to_matrix
+
+    torch.manual_seed(0)
+    net = AlignmentNet(width=16, depth=2, k=4, n_neighbours=3).eval()
+    x, mask = batch
+    x = (x - (x * mask[..., None]).sum(1, keepdim=True) / mask.sum(1)[:, None, None]) * mask[..., None]
+    R = torch.from_numpy(axis_angle_to_matrix(np.array([[0.3, -1.2, 2.0], [2.5, 0.1, 0.0], [0.0, 0.0, -3.0]]))).float()
+    with torch.no_grad():
+        M = net(x, mask)
+        M_turned = net(torch.einsum("bij,bnj->bni", R, x), mask)
+        torch.testing.assert_close(M_turned, R @ M, atol=1e-4, rtol=1e-4)
+        perm = torch.randperm(7)
+        x2 = x.clone()
+        x2[1, :7] = x[1, perm]
+        x2[1, 7:] = 50.0
+        torch.testing.assert_close(net(x2, mask)[1], M[1], atol=1e-5, rtol=1e-5)
+
+
 def test_labeler_learns_a_tiny_assignment():
     # Fixed points with fixed labels and a ghost: a few hundred steps must get them right.
     torch.manual_seed(0)

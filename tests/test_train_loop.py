@@ -16,14 +16,12 @@ def test_training_resumes_to_the_same_weights(shared_data, tmp_path):
     assert any("held-out val_accuracy" in line for line in logs)
     full = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
     assert full["step"] == 4 and 0 <= full["metrics"]["val_accuracy"] <= 1
-    # Interrupted after 2 steps, then resumed to 4: the same weights.
-    train_labeler(dataclasses.replace(TINY, steps=2), shared_data, tmp_path / "b", max_bodies=2, log=logs.append)
-    ck = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
-    ck["config"] = dataclasses.asdict(TINY)  # continue the same run to 4 steps
-    torch.save(ck, tmp_path / "b" / "checkpoint.pt")
+    # Interrupted after 3 steps, then resumed to 4: the same weights.
+    train_labeler(TINY, shared_data, tmp_path / "b", max_bodies=2, log=logs.append, stop_at=3)
+    assert torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["step"] == 3
     train_labeler(TINY, shared_data, tmp_path / "b", max_bodies=2, log=logs.append)
     resumed = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
-    assert any("resumed from step 2" in line for line in logs)
+    assert any("resumed from step 3" in line for line in logs)
     for k, v in full["model"].items():
         torch.testing.assert_close(resumed["model"][k], v, rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="another configuration"):
@@ -31,28 +29,29 @@ def test_training_resumes_to_the_same_weights(shared_data, tmp_path):
 
 
 @pytest.mark.shared_data
-def test_aligner_trains_and_aligns_in_the_pipeline(shared_data, tmp_path):
+def test_every_task_trains_and_bundles_into_a_model(shared_data, tmp_path):
     import numpy as np
 
-    from romo.bodies import default_template
-    from romo.label.model import load_aligner, load_labeler
-    from romo.label.pipeline import label_take
-    from romo.synth.motion import Motion
-    from romo.synth.takes import make_take
+    from romo.cli import main
+    from romo.labeling.model import LabelingModel, load_model
+    from romo.labeling.pipeline import label_take
     from romo.takes import RawTake
+    from tests_helpers import still_take
 
-    cfg = dataclasses.replace(TINY, task="aligner", steps=2)
-    metrics = train_labeler(cfg, shared_data, tmp_path / "al", max_bodies=2, log=lambda s: None)
-    assert 0 <= metrics["val_angle_deg"] <= 180
-    aligner = load_aligner(tmp_path / "al" / "checkpoint.pt")
-    train_labeler(dataclasses.replace(TINY, steps=1), shared_data, tmp_path / "lab", max_bodies=2, log=lambda s: None)
-    net, names = load_labeler(tmp_path / "lab" / "checkpoint.pt")
-    with pytest.raises(ValueError, match="not a labeler"):
-        load_labeler(tmp_path / "al" / "checkpoint.pt")
-    with pytest.raises(ValueError, match="not an aligner"):
-        load_aligner(tmp_path / "lab" / "checkpoint.pt")
-    t = default_template()
-    take = make_take(t, Motion(np.tile(np.eye(3, dtype=np.float32), (20, 52, 1, 1)), np.zeros((20, 3), np.float32), 120.0),
-                     "clean", seed=0, sample_actor=False)
-    out = label_take(RawTake(take.points, take.offsets, take.rate), net, names, aligner=aligner)
-    assert out.markers.shape == (20, 73, 3)
+    for task in ("aligner", "segmenter", "body", "hand", "labeler"):
+        metrics = train_labeler(dataclasses.replace(TINY, task=task, steps=2), shared_data, tmp_path / task, max_bodies=2,
+                                log=lambda s: None)
+        key = "val_angle_deg" if task == "aligner" else "val_accuracy"
+        assert 0 <= metrics[key] <= (180 if task == "aligner" else 1)
+    ck = {n: str(tmp_path / n / "checkpoint.pt") for n in ("aligner", "segmenter", "body", "hand")}
+    out = tmp_path / "model.pt"
+    assert main(["bundle", *(f"--{n}={p}" for n, p in ck.items()), "--info", '{"command": "test"}', "-o", str(out)]) == 0
+    model = load_model(out)
+    assert model.staged and model.info == {"command": "test"} and model.configs["hand"]["trained_steps"] == 2
+    take = still_take(frames=20)
+    labeled = label_take(RawTake(take.points, take.offsets, take.rate), model)
+    assert labeled.markers.shape == (20, 73, 3) and np.isfinite(labeled.point_confidence).all()
+    with pytest.raises(ValueError, match="'segmenter' checkpoint where a 'body' one"):
+        LabelingModel.from_checkpoints(body=ck["segmenter"])
+    assert main(["bundle", "--whole", str(tmp_path / "labeler" / "checkpoint.pt"), "-o", str(tmp_path / "w.pt")]) == 0
+    assert not load_model(tmp_path / "w.pt").staged

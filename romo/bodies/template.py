@@ -20,11 +20,15 @@ class ActorVariation:
     segment: relative, each bone (symmetric pairs alike) scales by a further 1 + segment * N(0, 1).
     placement: metres, each marker moves by this much in the plane tangent to the
         skin (its offset from its main joint keeps its length).
+    hand_placement: the same for markers whose main joint is a wrist or finger joint
+        (the skeleton's joints named *wrist* and their descendants): hand markers sit
+        on small bony landmarks a few millimetres across, and fingers are 2 cm apart.
     """
 
     height: float = 0.06
     segment: float = 0.03
     placement: float = 0.015
+    hand_placement: float = 0.005
 
     def __post_init__(self):
         for name, value in asdict(self).items():
@@ -60,7 +64,8 @@ class BodyTemplate:
             parts=self.layout.parts,
             rest_positions=self.layout.rest_positions,
             weights=self.layout.weights,
-            variation=np.array([self.variation.height, self.variation.segment, self.variation.placement]),
+            variation=np.array([self.variation.height, self.variation.segment, self.variation.placement,
+                                self.variation.hand_placement]),
         )
         os.replace(tmp, path)
 
@@ -77,6 +82,7 @@ class BodyTemplate:
                 raise ValueError(f"{path}: template format {int(f['format_version'])} is newer than this romo reads")
             skeleton = Skeleton(tuple(f["joint_names"]), f["parents"], f["offsets"])
             layout = MarkerLayout(tuple(f["marker_names"]), f["parts"], f["rest_positions"], f["weights"])
+            # Files of the first format hold three values (no hand_placement: its default applies).
             return cls(skeleton, layout, ActorVariation(*map(float, f["variation"])))
 
     @classmethod
@@ -125,11 +131,20 @@ class BodyTemplate:
         main = lay.weights.argmax(1)
         rel = lay.rest_positions - J[main]
         rel = rel * scale[main, None]
-        noise = rng.normal(0, var.placement, rel.shape)
+        on_hand = _hand_joints(sk)[main]
+        noise = rng.normal(0, 1, rel.shape) * np.where(on_hand, var.hand_placement, var.placement)[:, None]
         unit = rel / np.maximum(np.linalg.norm(rel, axis=1, keepdims=True), 1e-6)
         noise -= (noise * unit).sum(1, keepdims=True) * unit  # tangential: along the skin
         markers = J2[main] + rel + noise
         return BodyTemplate(new_sk, MarkerLayout(lay.names, lay.parts, markers, lay.weights), var)
+
+
+def _hand_joints(skeleton) -> np.ndarray:
+    """(K,) bool: the joints named *wrist* and all their descendants."""
+    out = np.array(["wrist" in n.lower() for n in skeleton.names])
+    for k in range(1, skeleton.n_joints):  # parents come first
+        out[k] |= out[skeleton.parents[k]]
+    return out
 
 
 def _mirror_pairs(names) -> np.ndarray:

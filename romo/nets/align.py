@@ -4,23 +4,79 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from romo.nets.layers import PointEncoder, masked_max
+from romo.nets.layers import PointEncoder
+
+
+def invariant_descriptors(points: torch.Tensor, mask: torch.Tensor, n_neighbours: int) -> torch.Tensor:
+    """(B, n, 1 + n_neighbours + len(QUANTILES)) rotation-invariant inputs per point: its
+    distance to the cloud's centre (the points are centred), its n_neighbours nearest
+    distances to other valid points, ascending, and the QUANTILES of its distances to all
+    other valid points (metres; 0 where fewer points exist)."""
+    d = torch.cdist(points, points, compute_mode="donot_use_mm_for_euclid_dist")
+    n = points.shape[1]
+    invalid = ~mask[:, None, :] | torch.eye(n, dtype=torch.bool, device=points.device)[None]
+    d = d.masked_fill(invalid, float("inf"))
+    k = min(n_neighbours, max(n - 1, 1))
+    near = d.topk(k, dim=-1, largest=False).values if n > 1 else torch.full(points.shape[:2] + (1,), float("inf"))
+    near = torch.where(torch.isfinite(near), near, torch.zeros_like(near))
+    if k < n_neighbours:
+        near = torch.cat([near, near.new_zeros(near.shape[:2] + (n_neighbours - k,))], -1)
+    # The spread of distances to the whole cloud (a shape context): mean and quantiles.
+    far = d.masked_fill(invalid, float("nan"))
+    spread = torch.nanquantile(far, torch.tensor(QUANTILES, dtype=points.dtype), dim=-1).permute(1, 2, 0)
+    spread = torch.where(torch.isfinite(spread), spread, torch.zeros_like(spread))
+    return torch.cat([points.norm(dim=-1, keepdim=True), near, spread], -1) * mask[..., None]
+
+
+QUANTILES = (0.1, 0.25, 0.5, 0.75, 0.9, 1.0)
 
 
 class AlignmentNet(nn.Module):
     """(B, n, 3) centred points + mask -> (B, 3, 3) raw matrix M estimating the root rotation.
 
-    M is trained towards the root's global rotation with an orthogonality term
-    (alignment_loss); `rotation` projects it onto SO(3) before use.
+    Rotation-equivariant by construction. The network sees only rotation-invariant
+    descriptors (invariant_descriptors) and predicts, per point, its coordinates along
+    the body's back (y) and up (z) axes (the root frame; invariant quantities) and a
+    weight. M's back and up columns r are then the weighted least-squares solutions of
+    r . x_i = predicted coordinate over the points x_i, normalised; its left (x) column
+    is their cross product y x z (invariants cannot tell a body from its mirror image,
+    so the left coordinate is not predicted). M(R x) = R M(x) for any rotation R.
+    Training: RoMo Eq. 1 on M (alignment_loss) plus the per-point coordinates
+    (canonical_loss), a dense signal that trains much faster than M alone; `rotation`
+    projects M onto SO(3) before use.
     """
 
-    def __init__(self, width: int = 64, depth: int = 2, k: int = 16):
+    def __init__(self, width: int = 64, depth: int = 2, k: int = 16, n_neighbours: int = 8):
         super().__init__()
-        self.encoder = PointEncoder(3, width, depth, k)
-        self.head = nn.Sequential(nn.Linear(width, width), nn.GELU(), nn.Linear(width, 9))
+        self.n_neighbours = n_neighbours
+        self.encoder = PointEncoder(1 + n_neighbours + len(QUANTILES), width, depth, k)
+        self.head = nn.Sequential(nn.Linear(width, width), nn.GELU(), nn.Linear(width, 3))
+
+    def predict(self, points: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(M (B, 3, 3), canonical (B, n, 2): each point's predicted back and up coordinates, metres)."""
+        h = self.encoder(invariant_descriptors(points, mask, self.n_neighbours), mask, positions=points)
+        out = self.head(h)
+        canonical = out[..., :2]
+        w = nn.functional.softplus(out[..., 2]) * mask  # (B, n)
+        eye = torch.eye(3, dtype=points.dtype, device=points.device)
+        A = torch.einsum("bn,bni,bnj->bij", w, points, points) + 1e-4 * eye
+        rhs = torch.einsum("bn,bni,bnc->bic", w, points, canonical)  # (B, 3, 2)
+        back, up = nn.functional.normalize(torch.linalg.solve(A, rhs), dim=1, eps=1e-6).unbind(2)
+        return torch.stack([torch.linalg.cross(back, up), back, up], -1), canonical
 
     def forward(self, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        return self.head(masked_max(self.encoder(points, mask), mask)).view(-1, 3, 3)
+        return self.predict(points, mask)[0]
+
+
+def canonical_loss(canonical: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, R_true: torch.Tensor,
+                   radius: float = 1.5) -> torch.Tensor:
+    """Mean squared error (m^2) of the predicted back / up coordinates (B, n, 2) against the
+    points' true root-frame coordinates R^T x, over valid points within `radius` metres of
+    the centre (ghosts far from the body have no coordinates a body could predict; the
+    least-squares weights learn to ignore them through Eq. 1)."""
+    target = torch.einsum("bji,bnj->bni", R_true, points)[..., 1:]
+    near = mask & (points.norm(dim=-1) < radius)
+    return (canonical - target).pow(2).sum(-1)[near].mean() if near.any() else canonical.sum() * 0
 
 
 def alignment_loss(M: torch.Tensor, R_true: torch.Tensor, ortho_weight: float = 0.1) -> torch.Tensor:

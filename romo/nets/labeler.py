@@ -23,6 +23,7 @@ class LabelerNet(nn.Module):
         self.labels = nn.Parameter(torch.randn(n_labels, width) / width**0.5)
         self.dustbin = nn.Parameter(torch.tensor(1.0))
         self.iters = iters
+        self.width = width
 
     def scores(self, points: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Point features (B, n, width) and matching scores (B, n, L), before Sinkhorn."""

@@ -18,6 +18,14 @@ def knn_indices(x: torch.Tensor, mask: torch.Tensor, k: int) -> torch.Tensor:
     farthest found repeats (the rule of romo.kernels.knn_features). Padding rows get
     their own index (harmless: their outputs are masked)."""
     B, n, _ = x.shape
+    count = mask.sum(1)
+    prefix = bool((mask == (torch.arange(n, device=x.device)[None] < count[:, None])).all())
+    if not torch.is_grad_enabled() and prefix and x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64):
+        # Inference on packed frames: the C++ kernel (exact differences, same rule).
+        fn = kernels.knn_positions if x.shape[-1] == 3 else kernels.knn_features
+        idx, _ = fn(x.detach().contiguous().numpy(), k, count.numpy())
+        idx = torch.from_numpy(idx)
+        return torch.where(idx < 0, torch.arange(n)[None, :, None].expand(B, n, k), idx)
     with torch.no_grad():
         d2 = torch.cdist(x, x).pow(2)
         d2 = d2.masked_fill(~mask[:, None, :], float("inf"))
@@ -51,9 +59,11 @@ class EdgeConv(nn.Module):
         self.neighbour = nn.Linear(d_in, d_out, bias=False)
         self.out = nn.Sequential(nn.LayerNorm(d_out), nn.Linear(d_out, d_out))
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, mask: torch.Tensor, idx: torch.Tensor | None = None) -> torch.Tensor:
+        """idx: (B, n, k) neighbour indices to use (default: the k nearest in feature space)."""
         B, n, _ = x.shape
-        idx = knn_indices(x, mask, self.k)  # (B, n, k)
+        if idx is None:
+            idx = knn_indices(x, mask, self.k)  # (B, n, k)
         centre, nb = self.centre(x), self.neighbour(x)
         # GELU falls to its minimum, then rises: max_s GELU(a_s) = max(GELU(max_s a_s), GELU(min_s a_s)).
         if not torch.is_grad_enabled() and x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64):
@@ -94,21 +104,33 @@ class SelfAttentionBlock(nn.Module):
 
 
 class PointEncoder(nn.Module):
-    """Alternating global self-attention and k-NN local aggregation layers (RoMo Sec. 3.1):
-    (B, n, d_in) positions or features -> (B, n, width) point features."""
+    """Alternating k-NN local aggregation and global self-attention layers (RoMo Sec. 3.1):
+    (B, n, d_in) point inputs -> (B, n, width) point features.
+
+    The first local layer takes its neighbours in space (the k nearest points by
+    `positions`, as DGCNN's first layer does), so the local shape around each marker
+    enters before any global mixing; later local layers take them in feature space.
+    positions default to the inputs themselves (when those are coordinates).
+    """
 
     def __init__(self, d_in: int = 3, width: int = 64, depth: int = 2, k: int = 16, heads: int = 4):
         super().__init__()
-        self.embed = nn.Linear(d_in, width)
+        # Non-linear from the start: a linear embedding followed by the LayerNorms would
+        # keep little more than each point's direction from the centre.
+        self.embed = nn.Sequential(nn.Linear(d_in, width), nn.GELU(), nn.Linear(width, width))
         self.blocks = nn.ModuleList()
         for _ in range(depth):
-            self.blocks.append(SelfAttentionBlock(width, heads))
             self.blocks.append(EdgeConv(width, width, k))
+            self.blocks.append(SelfAttentionBlock(width, heads))
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, mask: torch.Tensor, positions: torch.Tensor | None = None) -> torch.Tensor:
         h = self.embed(x) * mask[..., None]
-        for block in self.blocks:
-            h = h + block(h, mask) if isinstance(block, EdgeConv) else block(h, mask)
+        spatial = knn_indices(x if positions is None else positions, mask, self.blocks[0].k)
+        for i, block in enumerate(self.blocks):
+            if isinstance(block, EdgeConv):
+                h = h + block(h, mask, spatial if i == 0 else None)
+            else:
+                h = block(h, mask)
         return h
 
 

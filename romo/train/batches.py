@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from romo.kernels import pad_ragged
+from romo.kernels import pad_ragged, repack
 from romo.synth.takes import SynthTake
 
 
@@ -43,3 +43,71 @@ def sample_frames(take: SynthTake, layout_parts: np.ndarray, n_frames: int, rng:
     pts = np.where(mask[..., None], pts - centre[:, None], 0).astype(np.float32)
     # The root's global rotation is its local one (it has no parent).
     return FrameBatch(pts, mask, parts, labels, take.local_rot[frames, 0].astype(np.float32), centre.astype(np.float32))
+
+
+def small_rotations(n: int, std_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """(n, 3, 3) float32 rotations about random axes by normal angles of std std_deg."""
+    from romo.synth.rotations import axis_angle_to_matrix
+
+    axis = rng.normal(size=(n, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    return axis_angle_to_matrix(axis * np.deg2rad(rng.normal(0, std_deg, (n, 1)))).astype(np.float32)
+
+
+def aligned_points(fb: FrameBatch, noise_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """The centred clouds turned by the inverse true root rotation, then by a small error
+    of std noise_deg (what an imperfect alignment net leaves): (B, n, 3) float32."""
+    R = fb.root_rot @ small_rotations(len(fb.root_rot), noise_deg, rng)
+    return np.einsum("bji,bnj->bni", R, fb.points).astype(np.float32)
+
+
+def body_batch(fb: FrameBatch, rng: np.random.Generator, noise_deg: float = 4.0, leak: float = 0.02):
+    """The body net's input: aligned body points and ghosts (the segmenter's body and ghost
+    classes), plus a share `leak` of finger points as segmentation errors. Returns
+    (points, mask, labels) with labels 0..52 for body markers, -1 otherwise."""
+    pts = aligned_points(fb, noise_deg, rng)
+    keep = fb.mask & ((fb.parts == 0) | (fb.parts == 3) | (rng.random(fb.mask.shape) < leak))
+    labels = np.where(fb.parts == 0, fb.labels, -1)
+    return repack(pts, keep, labels)
+
+
+def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float = 3.0, ghost_share: float = 0.5,
+               ghost_radius: float = 0.04, leak: float = 0.01):
+    """The hand net's input, two samples per frame (left mirrored, then right): a hand's
+    finger points, plus a share of the ghosts whose nearest marker point is of that hand
+    (within ghost_radius metres) and a share `leak` of other points within 15 cm, in the hand frame
+    fitted to the true wrist markers with a rotation error of std noise_deg. Frames where
+    fewer than 3 wrist markers are seen keep no points. Returns (points, mask, labels)
+    with labels 0..F-1 in finger order, -1 otherwise."""
+    from romo.labeling.hands import MIRROR, fit_hand_frames, to_hand_frame
+
+    B, n, _ = fb.points.shape
+    real = fb.mask & (fb.labels >= 0)
+    d = np.linalg.norm(fb.points[:, :, None] - fb.points[:, None], axis=-1)
+    d = np.where(real[:, None, :], d, np.inf)
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    nearest = d.argmin(2)
+    near_part = np.take_along_axis(fb.parts, nearest, 1)
+    near_ok = np.take_along_axis(d, nearest[..., None], 2)[..., 0] < ghost_radius
+    outs = []
+    for side, part in (("left", 1), ("right", 2)):
+        pts = fb.points @ MIRROR.T if side == "left" else fb.points
+        wrist = np.full((B, 4, 3), np.nan, np.float32)
+        for j, m in enumerate(rig.wrist_index[side]):
+            hit = fb.mask & (fb.labels == m)
+            has = hit.any(1)
+            wrist[has, j] = pts[has, hit[has].argmax(1)]
+        R, t, ok = fit_hand_frames(wrist, rig)
+        # The fit's error turns the hand about itself (the frame's origin is far away).
+        local = to_hand_frame(pts, fb.mask, R, t, rig) @ small_rotations(B, noise_deg, rng)
+        ghost = (fb.parts == 3) & (near_part == part) & near_ok & (rng.random((B, n)) < ghost_share)
+        # Segmentation errors happen at the hand's edge: only points near it leak in.
+        leaked = (np.linalg.norm(local, axis=-1) < 0.15) & (rng.random((B, n)) < leak)
+        keep = fb.mask & ok[:, None] & ((fb.parts == part) | ghost | leaked)
+        first = rig.finger_index[side][0]
+        labels = np.where(fb.parts == part, fb.labels - first, -1)
+        outs.append((np.where(keep[..., None], local, 0), keep, labels))
+    local = np.concatenate([o[0] for o in outs])
+    keep = np.concatenate([o[1] for o in outs])
+    labels = np.concatenate([o[2] for o in outs])
+    return repack(local, keep, labels)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import pathlib
 import time
@@ -22,16 +23,37 @@ from romo.nets.labeler import LabelerNet, assignment_loss
 from romo.synth.motion import BANDAI_TO_SMPLH, manipnet_map, random_full_body_motion, retarget
 from romo.synth.occlusion import OcclusionStats
 from romo.synth.takes import make_take
-from romo.train.batches import sample_frames
+from romo.labeling.hands import HandRig
+from romo.synth.corrupt import profile as corruption_profile
+from romo.train.batches import aligned_points, body_batch, hand_batch, sample_frames
 from romo.train.split import split
+
+
+TASKS = ("aligner", "segmenter", "body", "hand", "labeler")
+N_LABELS = {"body": 53, "hand": 10, "labeler": 73}
 
 
 @dataclass(frozen=True)
 class LabelerTrainConfig:
     """What a training run does; saved with its checkpoints and weights.
 
-    task: "labeler" (LabelerNet over the 73 labels, weighted NLL through Sinkhorn) or
-    "aligner" (AlignmentNet towards the root rotation, RoMo Eq. 1).
+    task: which network trains:
+        "aligner": AlignmentNet on the raw centred cloud, towards the root rotation (RoMo Eq. 1,
+            plus canonical_weight x the per-point root-frame coordinates, per m^2);
+        "segmenter": SegmentationNet on the aligned cloud (body / left / right / ghost);
+        "body": LabelerNet over the 53 body labels on the aligned body and ghost points;
+        "hand": LabelerNet over the 10 finger labels on a hand cloud in its hand frame
+            (romo.labeling.hands; left hands mirrored, so one net serves both);
+        "labeler": one LabelerNet over all 73 labels on the whole cloud (with align="none":
+            the single-network, single-frame SOMA-like baseline).
+    align: "teacher" undoes the true root rotation (with an error of std align_noise_deg)
+        for the segmenter, body and labeler tasks; "none" leaves the cloud as captured.
+    profile: the corruption profile of the takes; "mixed" alternates production and grab.
+    rotate: the corruption's yaw placement ("frame": a new heading for every frame).
+    lr decays by a cosine from lr to lr / 100 over the steps; gradients are clipped to
+    a norm of grad_clip (0: no clipping).
+    hand_placement: metres, the actors' hand-marker placement noise (None: the default
+        template's ActorVariation.hand_placement).
     """
 
     task: str = "labeler"
@@ -43,21 +65,34 @@ class LabelerTrainConfig:
     k: int = 16
     sinkhorn_iters: int = 20
     null_weight: float = 0.1
+    grad_clip: float = 1.0
+    canonical_weight: float = 10.0
+    hand_placement: float | None = None
     profile: str = "production"
     frames_per_take: int = 600
     batches_per_take: int = 20
     val_every: int = 500
     val_frames: int = 256
     checkpoint_every: int = 500
-    align: str = "teacher"  # "teacher": undo the true root rotation; "none": learn yaw invariance (SOMA-like)
+    align: str = "teacher"
+    align_noise_deg: float = 4.0
+    rotate: str = "frame"
     seed: int = 0
 
     def __post_init__(self):
         for name in ("steps", "batch_frames", "width", "depth", "k", "frames_per_take", "batches_per_take", "val_every", "val_frames", "checkpoint_every"):
             if getattr(self, name) < 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected >= 1, got {getattr(self, name)}")
-        if self.task not in ("labeler", "aligner"):
-            raise ValueError(f"LabelerTrainConfig.task: expected 'labeler' or 'aligner', got {self.task!r}")
+        if self.task not in TASKS:
+            raise ValueError(f"LabelerTrainConfig.task: expected one of {TASKS}, got {self.task!r}")
+        if self.profile not in ("production", "grab", "clean", "mixed"):
+            raise ValueError(f"LabelerTrainConfig.profile: expected production, grab, clean or mixed, got {self.profile!r}")
+        if self.rotate not in ("take", "frame", "none"):
+            raise ValueError(f"LabelerTrainConfig.rotate: expected 'take', 'frame' or 'none', got {self.rotate!r}")
+        if self.hand_placement is not None and not self.hand_placement >= 0:
+            raise ValueError(f"LabelerTrainConfig.hand_placement: expected >= 0 metres or None, got {self.hand_placement}")
+        if not self.align_noise_deg >= 0:
+            raise ValueError(f"LabelerTrainConfig.align_noise_deg: expected >= 0, got {self.align_noise_deg}")
         if self.align not in ("teacher", "none"):
             raise ValueError(f"LabelerTrainConfig.align: expected 'teacher' or 'none', got {self.align!r}")
 
@@ -65,8 +100,13 @@ class LabelerTrainConfig:
 class TakeSource:
     """Synthetic takes from the training (or held-out) motions of the shared data."""
 
-    def __init__(self, data_dir: pathlib.Path, held_out: bool, max_bodies: int | None = None):
+    def __init__(self, data_dir: pathlib.Path, held_out: bool, max_bodies: int | None = None,
+                 hand_placement: float | None = None):
         self.template = default_template()
+        if hand_placement is not None:
+            var = dataclasses.replace(self.template.variation, hand_placement=hand_placement)
+            self.template = dataclasses.replace(self.template, variation=var)
+        self.hand_rig = HandRig.from_layout(self.template.layout)
         sk = self.template.skeleton
         bodies = sorted((data_dir / "motion" / "bandai1").glob("*.bvh"))
         hands = sorted((data_dir / "motion" / "manipnet_hands").glob("*.bvh"))
@@ -82,7 +122,7 @@ class TakeSource:
         occ = data_dir / "occlusion"
         self.stats = OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
 
-    def take(self, seed: int, profile: str, n_frames: int):
+    def take(self, seed: int, profile, n_frames: int):
         """A SynthTake of at most n_frames from a random full-body motion, reproducible from seed."""
         rng = np.random.default_rng(seed)
         motion = random_full_body_motion(self.template.skeleton, self.bodies, self.hands, rng)
@@ -94,16 +134,25 @@ class TakeSource:
 
 
 def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
-    """The batch of a step: frames of take number step // batches_per_take (cached)."""
+    """The batch of a step, (points, mask, target) tensors: frames of take number
+    step // batches_per_take (cached), made into the task's input."""
     take_id = step // cfg.batches_per_take
     if cache.get("id") != take_id:
-        cache["id"], cache["take"] = take_id, source.take(cfg.seed * 1_000_003 + take_id, cfg.profile, cfg.frames_per_take)
-    b = sample_frames(cache["take"], source.template.layout.parts, cfg.batch_frames, np.random.default_rng([cfg.seed, step]))
-    # Teacher alignment (while no alignment net is trained) undoes the true root rotation;
-    # the aligner always sees the cloud as captured.
-    teacher = cfg.align == "teacher" and cfg.task == "labeler"
-    pts = np.einsum("bji,bnj->bni", b.root_rot, b.points) if teacher else b.points
-    return torch.from_numpy(pts), torch.from_numpy(b.mask), torch.from_numpy(b.labels), torch.from_numpy(b.root_rot)
+        name = cfg.profile if cfg.profile != "mixed" else ("production", "grab")[take_id % 2]
+        prof = dataclasses.replace(corruption_profile(name), rotate=cfg.rotate)
+        cache["id"], cache["take"] = take_id, source.take(cfg.seed * 1_000_003 + take_id, prof, cfg.frames_per_take)
+    rng = np.random.default_rng([cfg.seed, step])
+    b = sample_frames(cache["take"], source.template.layout.parts, cfg.batch_frames, rng)
+    if cfg.task == "aligner":  # the aligner sees the cloud as captured
+        arrays = b.points, b.mask, b.root_rot
+    elif cfg.task == "body":
+        arrays = body_batch(b, rng, cfg.align_noise_deg)
+    elif cfg.task == "hand":
+        arrays = hand_batch(b, source.hand_rig, rng)
+    else:
+        pts = aligned_points(b, cfg.align_noise_deg, rng) if cfg.align == "teacher" else b.points
+        arrays = pts, b.mask, (b.parts if cfg.task == "segmenter" else b.labels)
+    return tuple(torch.from_numpy(np.ascontiguousarray(a)) for a in arrays)
 
 
 def _validation_batch(source: TakeSource, cfg: LabelerTrainConfig, n_takes: int = 4):
@@ -114,12 +163,14 @@ def _validation_batch(source: TakeSource, cfg: LabelerTrainConfig, n_takes: int 
     n = max(p[0].shape[1] for p in parts)
 
     def pad(t, fill):
+        if cfg.task == "aligner" and t.ndim == 3 and t.shape[1:] == (3, 3):
+            return t
         widths = [(0, 0)] * t.ndim
         widths[1] = (0, n - t.shape[1])
         return torch.from_numpy(np.pad(t.numpy(), widths, constant_values=fill))
 
     return (torch.cat([pad(p[0], 0) for p in parts]), torch.cat([pad(p[1], False) for p in parts]),
-            torch.cat([pad(p[2], -1) for p in parts]), torch.cat([p[3] for p in parts]))
+            torch.cat([pad(p[2], -1) for p in parts]))
 
 
 def label_accuracy(log_p: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor) -> float:
@@ -130,10 +181,10 @@ def label_accuracy(log_p: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor
     return float((pred == labels)[mask].float().mean())
 
 
-def save_checkpoint(path: pathlib.Path, model, opt, step: int, cfg: LabelerTrainConfig, metrics: dict) -> None:
-    """Writes model, optimiser, step, configuration and metrics whole (temporary file, then renamed)."""
+def save_checkpoint(path: pathlib.Path, model, opt, schedule, step: int, cfg: LabelerTrainConfig, metrics: dict) -> None:
+    """Writes model, optimiser, schedule, step, configuration and metrics whole (temporary file, then renamed)."""
     tmp = path.with_suffix(".tmp")
-    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step,
+    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": schedule.state_dict(), "step": step,
                 "config": dataclasses.asdict(cfg), "metrics": metrics}, tmp)
     os.replace(tmp, path)
 
@@ -141,38 +192,52 @@ def save_checkpoint(path: pathlib.Path, model, opt, step: int, cfg: LabelerTrain
 def build_model(cfg: LabelerTrainConfig):
     """The network a configuration trains (seeded by the caller)."""
     from romo.nets.align import AlignmentNet
+    from romo.nets.segment import SegmentationNet
 
     if cfg.task == "aligner":
         return AlignmentNet(cfg.width, cfg.depth, cfg.k)
-    return LabelerNet(73, cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
+    if cfg.task == "segmenter":
+        return SegmentationNet(cfg.width, cfg.depth, cfg.k)
+    return LabelerNet(N_LABELS[cfg.task], cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
 
 
 def _loss(model, batch, cfg: LabelerTrainConfig) -> torch.Tensor:
-    from romo.nets.align import alignment_loss
+    from romo.nets.align import alignment_loss, canonical_loss
+    from romo.nets.segment import segmentation_loss
 
-    pts, mask, labels, root = batch
+    pts, mask, target = batch
     if cfg.task == "aligner":
-        return alignment_loss(model(pts, mask), root)
+        M, canonical = model.predict(pts, mask)
+        return alignment_loss(M, target) + cfg.canonical_weight * canonical_loss(canonical, pts, mask, target)
+    if cfg.task == "segmenter":
+        return segmentation_loss(model(pts, mask), target, mask)
     _, log_p = model(pts, mask)
-    return assignment_loss(log_p, labels, mask, cfg.null_weight)
+    return assignment_loss(log_p, target, mask, cfg.null_weight)
 
 
 def _validate(model, batch, cfg: LabelerTrainConfig) -> dict:
     from romo.nets.align import rotation
 
-    pts, mask, labels, root = batch
+    pts, mask, target = batch
     with torch.no_grad():
         if cfg.task == "aligner":
             R = rotation(model(pts, mask))
-            cos = ((torch.einsum("bij,bij->b", R, root) - 1) / 2).clamp(-1, 1)
-            return {"val_angle_deg": float(torch.rad2deg(torch.arccos(cos)).mean())}
+            cos = ((torch.einsum("bij,bij->b", R, target) - 1) / 2).clamp(-1, 1)
+            angle = torch.rad2deg(torch.arccos(cos))
+            return {"val_angle_deg": float(angle.mean()), "val_angle_median_deg": float(angle.median())}
+        if cfg.task == "segmenter":
+            return {"val_accuracy": float((model(pts, mask).argmax(-1) == target)[mask].float().mean())}
         _, lp = model(pts, mask)
-        return {"val_accuracy": label_accuracy(lp, labels, mask)}
+        return {"val_accuracy": label_accuracy(lp, target, mask)}
 
 
 def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: pathlib.Path, resume: bool = True,
-                  max_bodies: int | None = None, log=print) -> dict:
+                  max_bodies: int | None = None, log=print, progress_every: int = 100, stop_at: int | None = None) -> dict:
     """Trains the configured network (cfg.task) and returns the last metrics.
+
+    Logs a progress line every progress_every steps (0: none) and the held-out metrics
+    every cfg.val_every steps. stop_at: stop (with a checkpoint) after that step, as an
+    interruption would; a later call resumes the same run.
 
     out_dir gets checkpoint.pt (resumed from when present and `resume`) and config.json.
     """
@@ -180,6 +245,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     torch.manual_seed(cfg.seed)
     model = build_model(cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    schedule = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
     ckpt = out_dir / "checkpoint.pt"
     step, metrics = 0, {}
     if resume and ckpt.exists():
@@ -188,27 +254,36 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
             raise ValueError(f"{ckpt}: was made with another configuration; use a new output folder or --no-resume")
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
+        schedule.load_state_dict(state["schedule"])
         step, metrics = state["step"], state["metrics"]
         log(f"resumed from step {step}")
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
-    source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies)
-    val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies)
+    source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement)
+    val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies, hand_placement=cfg.hand_placement)
     val_batch = _validation_batch(val_source, cfg)
     cache: dict = {}
-    t0 = time.perf_counter()
-    while step < cfg.steps:
+    t0, start = time.perf_counter(), step
+    last = cfg.steps if stop_at is None else min(cfg.steps, stop_at)
+    while step < last:
         model.train()
         loss = _loss(model, _batch(source, cfg, step, cache), cfg)
         opt.zero_grad()
         loss.backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
+        schedule.step()
         step += 1
+        if progress_every and step % progress_every == 0:
+            rate = (step - start) / max(time.perf_counter() - t0, 1e-9)
+            log(f"[{'#' * (20 * step // cfg.steps):20s}] step {step}/{cfg.steps} loss {float(loss.detach()):.4f} "
+                f"{rate:.2f} steps/s, {(cfg.steps - step) / max(rate, 1e-9) / 60:.0f} min left")
         if step % cfg.val_every == 0 or step == cfg.steps:
             model.eval()
             metrics = {"step": step, "loss": float(loss.detach()), **_validate(model, val_batch, cfg),
-                       "steps_per_s": step / max(time.perf_counter() - t0, 1e-9)}
+                       "steps_per_s": (step - start) / max(time.perf_counter() - t0, 1e-9)}
             shown = " ".join(f"{k} {v:.4g}" for k, v in metrics.items() if k.startswith("val_"))
             log(f"step {step}/{cfg.steps} loss {metrics['loss']:.4f} held-out {shown}")
-        if step % cfg.checkpoint_every == 0 or step == cfg.steps:
-            save_checkpoint(ckpt, model, opt, step, cfg, metrics)
+        if step % cfg.checkpoint_every == 0 or step == last:
+            save_checkpoint(ckpt, model, opt, schedule, step, cfg, metrics)
     return metrics

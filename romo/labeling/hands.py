@@ -1,0 +1,119 @@
+"""Hand frames: each hand's finger cloud is put into the right hand's rest frame before
+its labeling net sees it.
+
+Fingers turn with the wrist in every direction, so in the body-aligned frame a hand
+cloud can face anywhere. The body's four wrist and hand-back markers (IWR, OWR, IHAND,
+OHAND), labeled by the body net, fix the hand's pose: a rigid fit (Kabsch) of their rest
+positions to the observed ones. In that frame the fingers differ only by flexion,
+actor and placement. The left hand is mirrored (x -> -x) first, so one net, trained on
+both hands, labels both (labels are in the same finger order for either side).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from romo import kernels
+
+WRIST_MARKERS = ("IWR", "OWR", "IHAND", "OHAND")
+WRIST_WEIGHTS = (0.2, 0.2, 1.0, 1.0)
+MIRROR = np.diag([-1.0, 1.0, 1.0]).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class HandRig:
+    """The right hand's rest geometry (metres, template frame) that hand frames fit to.
+
+    wrist: (4, 3) rest positions of RIWR, ROWR, RIHAND, ROHAND.
+    centre: (3,) the rest centroid of the fingers: hand clouds are centred on it.
+    wrist_index: {side: (4,) layout indices of that side's wrist markers}.
+    finger_index: {side: (F,) layout indices of that side's finger markers, in label order}.
+    """
+
+    wrist: np.ndarray
+    centre: np.ndarray
+    wrist_index: dict
+    finger_index: dict
+
+    @classmethod
+    def from_layout(cls, layout) -> HandRig:
+        names = list(layout.names)
+        try:
+            wrist_index = {s: np.array([names.index(s[0].upper() + m) for m in WRIST_MARKERS]) for s in ("left", "right")}
+        except ValueError:
+            raise ValueError(f"hand frames need the markers {[p + m for p in 'LR' for m in WRIST_MARKERS]} in the layout") from None
+        finger_index = {"left": np.nonzero(layout.parts == 1)[0], "right": np.nonzero(layout.parts == 2)[0]}
+        if len(finger_index["left"]) != len(finger_index["right"]) or not len(finger_index["right"]):
+            raise ValueError("hand frames need as many left (part 1) as right (part 2) finger markers")
+        rest = np.asarray(layout.rest_positions, np.float32)
+        return cls(rest[wrist_index["right"]], rest[finger_index["right"]].mean(0), wrist_index, finger_index)
+
+
+def fit_hand_frames(observed: np.ndarray, rig: HandRig, min_markers: int = 3,
+                    max_rms: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rigid fits of the rest wrist markers to observed ones (right-hand convention; mirror
+    a left hand's markers first).
+
+    Args:
+        observed: (B, 4, 3) metres, NaN where a marker is not seen.
+        max_rms: metres; fits whose WRIST_WEIGHTS-weighted RMS residual is larger are not ok.
+    Returns:
+        R (B, 3, 3), t (B, 3) with observed ~ R @ rest + t, and ok (B,) bool (at least
+        min_markers seen and within max_rms; elsewhere R = I, t = 0).
+
+    The hand-back markers weigh 1, the wrist markers 0.2 (WRIST_WEIGHTS): the wrist
+    markers sit on the forearm, so they leave the hand's rigid frame when the wrist
+    bends, and they fix only the roll about the hand-back line.
+    """
+    observed = np.asarray(observed, np.float32)
+    if observed.ndim != 3 or observed.shape[1:] != (4, 3):
+        raise ValueError(f"observed: expected shape (B, 4, 3), got {observed.shape}")
+    seen = np.isfinite(observed).all(-1)
+    ok = seen.sum(1) >= min_markers
+    w = (seen & ok[:, None]) * np.asarray(WRIST_WEIGHTS, np.float64)
+    n = np.maximum(w.sum(1, keepdims=True), 1)
+    obs = np.where(seen[..., None], observed, 0).astype(np.float64)
+    rest = np.broadcast_to(rig.wrist.astype(np.float64), obs.shape)
+    mo = (w[..., None] * obs).sum(1) / n
+    mr = (w[..., None] * rest).sum(1) / n
+    R = kernels.kabsch(np.ascontiguousarray(rest - mr[:, None]), np.ascontiguousarray(obs - mo[:, None]), np.ascontiguousarray(w))
+    R[~ok] = np.eye(3)
+    t = mo - np.einsum("bij,bj->bi", R, mr)
+    if max_rms is not None:
+        res = np.linalg.norm(np.einsum("bij,bmj->bmi", R, rest) + t[:, None] - obs, axis=-1) ** 2
+        rms = np.sqrt((w * res).sum(1) / np.maximum(w.sum(1), 1e-12))
+        ok = ok & (rms <= max_rms)
+        R[~ok] = np.eye(3)
+    t[~ok] = 0
+    return R.astype(np.float32), t.astype(np.float32), ok
+
+
+def fill_missing_frames(R: np.ndarray, t: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Frames without a fit take the rotation of the nearest fitted frame in time (ties: the
+    earlier; identity when no frame has a fit); their translation is marked NaN (centre
+    those clouds on themselves).
+    Returns R, t and `fitted` (B,) bool, the frames that had their own fit."""
+    T = len(ok)
+    t2 = t.copy()
+    t2[~ok] = np.nan
+    if ok.all() or not ok.any():
+        return R, t2, ok.copy()
+    idx = np.nonzero(ok)[0]
+    pos = np.searchsorted(idx, np.arange(T))
+    before = idx[np.clip(pos - 1, 0, len(idx) - 1)]
+    after = idx[np.clip(pos, 0, len(idx) - 1)]
+    nearest = np.where(np.abs(np.arange(T) - before) <= np.abs(after - np.arange(T)), before, after)
+    return R[nearest], t2, ok.copy()
+
+
+def to_hand_frame(points: np.ndarray, mask: np.ndarray, R: np.ndarray, t: np.ndarray, rig: HandRig) -> np.ndarray:
+    """Hand clouds (B, n, 3) metres into the rest hand frame, centred on the rest fingers'
+    centroid: R^T (p - t) - centre. Where t is NaN (no fit of its own) the cloud is
+    centred on its own mean instead. Padding (mask False) becomes 0."""
+    own = np.isnan(t).any(-1)
+    count = np.maximum(mask.sum(1), 1)[:, None]
+    mean = np.where(mask[..., None], points, 0).sum(1) / count
+    local = np.einsum("bji,bnj->bni", R, points - np.where(own[:, None], mean, t)[:, None])
+    local = local - np.where(own[:, None], 0, rig.centre)[:, None]
+    return np.where(mask[..., None], local, 0).astype(np.float32)

@@ -1,0 +1,158 @@
+"""Trained labeling models: the networks of one labeler, saved and loaded as one file.
+
+A `LabelingModel` is either RoMo's staged model (aligner, segmenter, a body net and a
+hand net used for both hands) or a single whole-cloud labeling net (with or without an
+aligner: the SOMA-like baseline). `romo train` writes one checkpoint per network;
+`LabelingModel.from_checkpoints` bundles them and `save` writes the bundle that
+`load_model` reads. The default model ships in romo/models/.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import os
+import pathlib
+from dataclasses import dataclass, field
+
+from romo.bodies import default_template
+from romo.labeling.hands import HandRig
+
+DEFAULT_MODEL = pathlib.Path(__file__).resolve().parent.parent / "models" / "labeler_default.pt"
+_FORMAT = "romo.labeling_model"
+# (width, depth) of each network of the default model.
+DEFAULT_SIZES = {"aligner": (48, 1), "segmenter": (48, 1), "body": (64, 2), "hand": (48, 2), "whole": (64, 2)}
+
+
+def _read(path):
+    import torch
+
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:  # torch.load raises unpickling, zip and OS errors alike
+        raise ValueError(f"{path}: cannot read a romo checkpoint ({type(e).__name__}: {e})") from None
+    if not isinstance(state, dict):
+        raise ValueError(f"{path}: not a romo checkpoint")
+    return state
+
+
+def _build(task: str, cfg: dict, state: dict, where: str):
+    from romo.nets.align import AlignmentNet
+    from romo.nets.labeler import LabelerNet
+    from romo.nets.segment import SegmentationNet
+    from romo.train.loop import N_LABELS
+
+    if task == "aligner":
+        net = AlignmentNet(cfg["width"], cfg["depth"], cfg["k"])
+    elif task == "segmenter":
+        net = SegmentationNet(cfg["width"], cfg["depth"], cfg["k"])
+    elif task in N_LABELS:
+        net = LabelerNet(N_LABELS[task], cfg["width"], cfg["depth"], cfg["k"], cfg["sinkhorn_iters"])
+    else:
+        raise ValueError(f"{where}: unknown network task {task!r}")
+    try:
+        net.load_state_dict(state)
+    except RuntimeError as e:
+        raise ValueError(f"{where}: the weights do not fit this romo's {type(net).__name__} ({str(e).splitlines()[0]})") from None
+    return net.eval()
+
+
+@dataclass(eq=False)
+class LabelingModel:
+    """The networks of one labeler (torch modules, eval mode) and what they label.
+
+    Staged (RoMo): aligner, segmenter, body (53 labels) and hand (10 labels, both hands)
+    are set and `whole` is None. Single network: `whole` (73 labels) is set, with an
+    optional aligner. configs: {name: training configuration dict}; info: free text
+    metadata (commands, split, timings) carried into the saved file.
+    """
+
+    marker_names: tuple[str, ...]
+    aligner: object = None
+    segmenter: object = None
+    body: object = None
+    hand: object = None
+    whole: object = None
+    configs: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    NETS = ("aligner", "segmenter", "body", "hand", "whole")
+
+    def __post_init__(self):
+        staged = [self.segmenter, self.body, self.hand]
+        if self.whole is None and any(n is None for n in staged):
+            raise ValueError("LabelingModel: needs segmenter, body and hand nets, or one whole-cloud net")
+        if self.whole is not None and any(n is not None for n in staged):
+            raise ValueError("LabelingModel: give either the staged nets or one whole-cloud net, not both")
+
+    @property
+    def staged(self) -> bool:
+        return self.whole is None
+
+    @functools.cached_property
+    def rig(self) -> HandRig:
+        """The hand geometry hand frames fit to (the default template's)."""
+        return HandRig.from_layout(default_template().layout)
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Writes the model whole (temporary file, then renamed)."""
+        import torch
+
+        nets = {n: {"task": self.configs[n]["task"], "config": self.configs[n], "state": getattr(self, n).state_dict()}
+                for n in self.NETS if getattr(self, n) is not None}
+        path = pathlib.Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        torch.save({"format": _FORMAT, "marker_names": list(self.marker_names), "nets": nets, "info": self.info}, tmp)
+        os.replace(tmp, path)
+
+    @classmethod
+    def untrained(cls, staged: bool = True, aligner: bool = True, sizes: dict | None = None, seed: int = 0) -> LabelingModel:
+        """A model of freshly initialised networks (for tests and speed measurements).
+        sizes: {net name: (width, depth)}, defaults as `romo train` would make them."""
+        import torch
+
+        from romo.train.loop import LabelerTrainConfig, build_model
+
+        torch.manual_seed(seed)
+        wanted = ["aligner"] * aligner + (["segmenter", "body", "hand"] if staged else ["whole"])
+        sizes = {**DEFAULT_SIZES, **(sizes or {})}
+        nets, configs = {}, {}
+        for name in wanted:
+            width, depth = sizes[name]
+            cfg = LabelerTrainConfig(task="labeler" if name == "whole" else name, width=width, depth=depth)
+            nets[name] = build_model(cfg).eval()
+            configs[name] = dataclasses.asdict(cfg)
+        return cls(default_template().layout.names, configs=configs, **nets)
+
+    @classmethod
+    def from_checkpoints(cls, info: dict | None = None, **paths) -> LabelingModel:
+        """Bundles `romo train` checkpoints: aligner=..., segmenter=..., body=..., hand=... or whole=..."""
+        nets, configs = {}, {}
+        for name, path in paths.items():
+            if path is None:
+                continue
+            if name not in cls.NETS:
+                raise ValueError(f"unknown network {name!r}: expected one of {cls.NETS}")
+            state = _read(path)
+            if "model" not in state or "config" not in state:
+                raise ValueError(f"{path}: not a checkpoint of `romo train`")
+            cfg = state["config"]
+            expected = "labeler" if name == "whole" else name
+            if cfg.get("task") != expected:
+                raise ValueError(f"{path}: a {cfg.get('task')!r} checkpoint where a {expected!r} one was expected")
+            nets[name] = _build(cfg["task"], cfg, state["model"], str(path))
+            configs[name] = dict(cfg, trained_steps=state.get("step"), final_metrics=state.get("metrics"))
+        return cls(default_template().layout.names, configs=configs, info=dict(info or {}), **nets)
+
+
+def load_model(path: str | os.PathLike | None = None) -> LabelingModel:
+    """The labeling model saved at `path` (None: the default model shipped with romo)."""
+    path = DEFAULT_MODEL if path is None else pathlib.Path(path)
+    if not path.exists():
+        raise ValueError(f"{path}: no such labeling model")
+    state = _read(path)
+    if state.get("format") != _FORMAT:
+        raise ValueError(f"{path}: not a romo labeling model (bundle checkpoints with `romo bundle`)")
+    nets = {name: _build(v["task"], v["config"], v["state"], f"{path} [{name}]") for name, v in state["nets"].items()}
+    configs = {name: v["config"] for name, v in state["nets"].items()}
+    return LabelingModel(tuple(state["marker_names"]), configs=configs, info=state.get("info", {}), **nets)
+

@@ -1,0 +1,219 @@
+"""The labeling pipeline (RoMo Sec. 3), frame batch by frame batch:
+
+1. centre each frame on its mean; the aligner's rotation (projected onto SO(3)) turns
+   it into the body's root frame;
+2. the segmenter gives each point P(body), P(left hand), P(right hand), P(ghost);
+3. the body net labels the body and ghost points (53 labels + dustbin, Sinkhorn in C++);
+4. the body net's wrist and hand-back markers fix each hand's frame (hands.py); the hand
+   net labels each hand's points in it (10 labels + dustbin; the left hand mirrored);
+5. tracklets over the whole take from positions and features (C++), L-q pooled labels
+   with per-frame conflicts resolved (C++), labeled markers out.
+
+A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from romo import kernels
+from romo.kernels import repack
+from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, to_hand_frame
+from romo.labeling.tracklets import TrackletConfig
+from romo.takes import LabeledTake, RawTake
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """batch_frames: frames per network batch (memory stays bounded on long takes).
+    use_tracklets: pool labels over tracklets (False: every point alone, per-frame conflicts only).
+    use_features: tracklet edges use the network's point features (lambda term) besides positions.
+    sinkhorn_iters: iterations of the inference Sinkhorn.
+    route_threshold: a point goes to each part net whose segmentation probability exceeds
+        this (soft routing, see _staged_batch); 0.5 and over routes each point to at most one.
+    """
+
+    batch_frames: int = 256
+    route_threshold: float = 0.05
+    use_tracklets: bool = True
+    use_features: bool = True
+    sinkhorn_iters: int = 20
+    tracklets: TrackletConfig = field(default_factory=TrackletConfig)
+
+
+def _sinkhorn_rows(scores, dustbin: float, iters: int, counts: np.ndarray) -> np.ndarray:
+    """Sinkhorn confidences (C++ kernel) of a padded batch: (sum(counts), L + 1) rows of the
+    valid points, last column the dustbin."""
+    log_p = kernels.sinkhorn_log(np.ascontiguousarray(scores.numpy()), dustbin, iters, counts)
+    return np.exp(log_p[:, :-1][np.arange(log_p.shape[1] - 1)[None] < counts[:, None]])
+
+
+def _part_confidences(net, pts: np.ndarray, mask: np.ndarray, iters: int):
+    """A labeling net on a padded batch: (rows (V, L + 1), features (V, d)) of the valid points in batch order."""
+    import torch
+
+    with torch.no_grad():
+        f, scores = net.scores(torch.from_numpy(pts), torch.from_numpy(mask))
+    counts = mask.sum(1)
+    return _sinkhorn_rows(scores, float(net.dustbin.detach()), iters, counts), f.numpy()[mask]
+
+
+def _hand_frames(body_rows: np.ndarray, body_frame: np.ndarray, body_pts: np.ndarray, n_frames: int,
+                 rig: HandRig, side: str, min_confidence: float = 0.2, max_rms: float = 0.03):
+    """Hand frames (R, t, fitted) per frame of a batch from the body net's confidences:
+    each wrist marker is the body point of its frame with its highest confidence (when at
+    least min_confidence). A fit whose weighted RMS residual exceeds max_rms metres (a
+    wrong pick) is dropped, and the frame borrows a neighbour's rotation."""
+    wrist = np.full((n_frames, 4, 3), np.nan, np.float32)
+    for j, m in enumerate(rig.wrist_index[side]):
+        c = body_rows[:, m]
+        best = np.full(n_frames, -1.0)
+        np.maximum.at(best, body_frame, c)
+        hit = (c >= min_confidence) & (c == best[body_frame])
+        wrist[body_frame[hit], j] = body_pts[hit]
+    if side == "left":
+        wrist = wrist @ MIRROR.T
+    return fill_missing_frames(*fit_hand_frames(wrist, rig, max_rms=max_rms))
+
+
+def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):
+    """RoMo's stages on one padded batch of centred frames: align, segment, body net, hand
+    frames, hand net. Returns per valid point (in batch order) the confidences over the
+    73 labels + dustbin and the features [body | left hand | right hand].
+
+    Routing is soft: a point goes to every part net whose segmentation probability is
+    over config.route_threshold, and its confidences are the mixture
+    P(label) = sum over parts of P(part) P(label | part). The body net's dustbin stands
+    for ghosts (it is trained with them); a hand net's dustbin only says "not a finger of
+    this hand", so it adds nothing. Points on the wrist and the back of the hand, where
+    body and hand meet, are thus labeled by both nets rather than lost to one.
+    """
+    import torch
+
+    from romo.nets.align import rotation
+
+    B = len(pts)
+    x, m = torch.from_numpy(pts), torch.from_numpy(mask)
+    with torch.no_grad():
+        aligned = torch.einsum("bji,bnj->bni", rotation(model.aligner(x, m)), x) * m[..., None] if model.aligner is not None else x
+        prob = torch.softmax(model.segmenter(aligned, m), -1).numpy()
+    aligned = aligned.numpy()
+    weight = {"body": prob[..., 0] + prob[..., 3], "left": prob[..., 1], "right": prob[..., 2]}
+    frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
+    V = int(mask.sum())
+    rig = model.rig
+    n_body, n_finger = 53, len(rig.finger_index["right"])
+    L = n_body + 2 * n_finger
+    conf = np.zeros((V, L + 1), np.float32)
+    d_body, d_hand = model.body.width, model.hand.width
+    feats = np.zeros((V, d_body + 2 * d_hand), np.float32)
+    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1  # index of each valid point among the V
+    tau = config.route_threshold
+
+    body_keep = mask & (weight["body"] > tau)
+    bp, bm, bslot, bw = repack(aligned, body_keep, slot, weight["body"], fill=(0, -1, 0))
+    rows, f = _part_confidences(model.body, bp, bm, config.sinkhorn_iters)
+    idx, w = bslot[bm], bw[bm][:, None]
+    conf[idx, :n_body] = w * rows[:, :-1]
+    conf[idx, L] = w[:, 0] * rows[:, -1]
+    feats[idx, :d_body] = f
+    raw_flat = pts[mask]
+
+    hand_in, hand_mask, hand_slot, hand_weight = [], [], [], []
+    for side in ("left", "right"):
+        R, t, _ = _hand_frames(rows, frame[idx], raw_flat[idx], B, rig, side)
+        keep = mask & (weight[side] > tau)
+        src = pts @ MIRROR.T if side == "left" else pts
+        hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
+        hand_in.append(to_hand_frame(hp, hm, R, t, rig))
+        hand_mask.append(hm)
+        hand_slot.append(hs)
+        hand_weight.append(hw)
+    n = max(h.shape[1] for h in hand_in)
+    pad = lambda a, fill: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2), constant_values=fill)  # noqa: E731
+    hp = np.concatenate([pad(h, 0) for h in hand_in]).astype(np.float32)
+    hm = np.concatenate([pad(h, False) for h in hand_mask])
+    hs = np.concatenate([pad(h, -1) for h in hand_slot])
+    hw = np.concatenate([pad(h, 0) for h in hand_weight])
+    if hm.any():
+        rows, f = _part_confidences(model.hand, hp, hm, config.sinkhorn_iters)
+        idx, w = hs[hm], hw[hm][:, None]
+        side = np.repeat([0, 1], B)[:, None].repeat(n, 1)[hm]
+        for k in (0, 1):
+            sel = side == k
+            first = n_body + k * n_finger
+            conf[idx[sel], first:first + n_finger] = w[sel] * rows[sel, :-1]
+            feats[idx[sel], d_body + k * d_hand:d_body + (k + 1) * d_hand] = f[sel]
+    total = conf.sum(1, keepdims=True)
+    return conf / np.maximum(total, 1e-12), feats
+
+
+def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):
+    """One whole-cloud labeling net (optionally aligned first) on a padded batch."""
+    import torch
+
+    from romo.nets.align import rotation
+
+    x, m = torch.from_numpy(pts), torch.from_numpy(mask)
+    if model.aligner is not None:
+        with torch.no_grad():
+            x = torch.einsum("bji,bnj->bni", rotation(model.aligner(x, m)), x) * m[..., None]
+    return _part_confidences(model.whole, np.ascontiguousarray(x.numpy()), mask, config.sinkhorn_iters)
+
+
+def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point confidences (P, L + 1) (last column: dustbin) and features (P, d),
+    config.batch_frames frames at a time; every frame is centred on its mean first."""
+    T, P = raw.n_frames, len(raw.points)
+    conf = feats = None
+    run = _staged_batch if model.staged else _whole_batch
+    for t0 in range(0, T, config.batch_frames):
+        t1 = min(T, t0 + config.batch_frames)
+        a, b = raw.offsets[t0], raw.offsets[t1]
+        pts, counts = kernels.pad_ragged(raw.points[a:b], raw.offsets[t0:t1 + 1] - a)
+        mask = np.arange(pts.shape[1])[None] < counts[:, None]
+        if not mask.any():
+            continue
+        centre = np.where(mask[..., None], pts, 0).sum(1) / np.maximum(counts, 1)[:, None]
+        pts = np.where(mask[..., None], pts - centre[:, None], 0).astype(np.float32)
+        c, f = run(model, pts, mask, config)
+        if conf is None:
+            conf = np.zeros((P, c.shape[1]), np.float32)
+            feats = np.zeros((P, f.shape[1]), np.float32)
+        conf[a:b], feats[a:b] = c, f
+    if conf is None:  # no point at all
+        conf, feats = np.zeros((P, len(model.marker_names) + 1), np.float32), np.zeros((P, 1), np.float32)
+    return conf, feats
+
+
+def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) -> LabeledTake:
+    """Labels a raw take (points in metres, any frame rate) with a LabelingModel (None: the
+    default model shipped with romo); see the module docstring for the stages."""
+    if model is None:
+        from romo.labeling.model import load_model
+
+        model = load_model()
+    names = tuple(model.marker_names)
+    conf, feats = network_confidences(model, raw, config)
+    return labels_from_confidences(raw, conf, feats, names, config)
+
+
+def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, names, config: LabelConfig) -> LabeledTake:
+    """The tracklet and labeling stages on given per-point confidences (P, N + 1) and features (P, d)."""
+    if conf.shape != (len(raw.points), len(names) + 1):
+        raise ValueError(f"conf: expected shape ({len(raw.points)}, {len(names) + 1}), got {conf.shape}")
+    if config.use_tracklets:
+        tc = config.tracklets
+        ids = kernels.build_tracklets(raw.points, raw.offsets, feats if config.use_features else None,
+                                      window=tc.window(raw.rate), th_pos=tc.th_pos, th_fet=tc.th_fet, lam=tc.lam)
+    else:
+        ids = np.arange(len(raw.points), dtype=np.int64)
+    labels, _ = kernels.tracklet_labels(ids, raw.offsets, conf, config.tracklets.q)
+    T, N = raw.n_frames, len(names)
+    markers = np.full((T, N, 3), np.nan, np.float32)
+    frame = np.repeat(np.arange(T), np.diff(raw.offsets))
+    real = labels >= 0
+    markers[frame[real], labels[real]] = raw.points[real]
+    confidence = conf[np.arange(len(labels)), np.where(real, labels, N)] if len(labels) else np.zeros(0, np.float32)
+    return LabeledTake(markers, labels, confidence.astype(np.float32), tuple(names), raw.rate)

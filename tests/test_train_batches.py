@@ -1,0 +1,50 @@
+import numpy as np
+
+from romo.bodies import default_template
+from romo.kernels import repack
+from romo.labeling.hands import HandRig
+from romo.train.batches import body_batch, hand_batch, sample_frames
+from tests_helpers import still_take
+
+
+def test_repack_keeps_order_and_pads():
+    pts = np.arange(2 * 4 * 3, dtype=np.float32).reshape(2, 4, 3)
+    keep = np.array([[False, True, False, True], [False, False, False, False]])
+    lab = np.array([[0, 1, 2, 3], [4, 5, 6, 7]])
+    p, m, lab2 = repack(pts, keep, lab)
+    assert p.shape == (2, 2, 3) and m.tolist() == [[True, True], [False, False]]
+    np.testing.assert_array_equal(p[0], pts[0, [1, 3]])
+    assert lab2.tolist() == [[1, 3], [-1, -1]] and (p[1] == 0).all()
+
+
+def test_body_and_hand_batches_hold_what_each_net_labels(rng):
+    t = default_template()
+    take = still_take(frames=10)
+    fb = sample_frames(take, t.layout.parts, 8, rng)
+    pts, mask, labels = body_batch(fb, rng, noise_deg=0.0, leak=0.0)
+    assert set(labels[mask].tolist()) <= set(range(53)) | {-1}
+    assert (mask.sum(1) == ((fb.parts == 0) | (fb.parts == 3)).sum(1)).all()
+    rig = HandRig.from_layout(t.layout)
+    hp, hm, hl = hand_batch(fb, rig, rng, noise_deg=0.0, ghost_share=0.0, leak=0.0)
+    assert len(hp) == 16 and set(hl[hm].tolist()) == set(range(10))
+    # In the hand frame a still rest pose puts every finger at its rest place, both
+    # hands alike (the left one mirrored).
+    rest = t.layout.rest_positions[rig.finger_index["right"]] - rig.centre
+    np.testing.assert_allclose(hp[hm], rest[hl[hm]], atol=1e-4)
+
+
+def test_hand_markers_are_placed_more_precisely_than_body_markers(rng):
+    import dataclasses
+
+    from romo.bodies.template import ActorVariation
+
+    var = ActorVariation(height=0.0, segment=0.0, placement=0.015, hand_placement=0.005)
+    t = dataclasses.replace(default_template(), variation=var)
+    spread = np.std(np.stack([t.sample_actor(rng).layout.rest_positions for _ in range(400)]), axis=0)
+    per_marker = np.sqrt((spread ** 2).sum(1) / 2)  # two tangential directions
+    rig = HandRig.from_layout(t.layout)
+    on_hand = np.r_[rig.finger_index["left"], rig.finger_index["right"], rig.wrist_index["left"][2:], rig.wrist_index["right"][2:]]
+    body = np.nonzero(t.layout.parts == 0)[0]
+    body = body[~np.isin(body, np.r_[rig.wrist_index["left"], rig.wrist_index["right"]])]
+    np.testing.assert_allclose(per_marker[on_hand].mean(), 0.005, rtol=0.15)
+    np.testing.assert_allclose(per_marker[body].mean(), 0.015, rtol=0.15)
