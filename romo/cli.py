@@ -71,7 +71,7 @@ def _train(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
                              depth=args.depth, lr=args.lr, profile=args.profile, align=args.align, seed=args.seed,
-                             grad_clip=args.grad_clip, hand_placement=args.hand_placement)
+                             grad_clip=args.grad_clip, hand_placement=args.hand_placement, hand_frame=args.hand_frame)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -201,6 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="corruption profile of the training takes (mixed: production and grab alternate)")
     train.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     train.add_argument("--grad-clip", type=float, default=1.0, help="clip gradients to this norm (0: no clipping)")
+    train.add_argument("--hand-frame", default="wrist", choices=["wrist", "body"],
+                       help="hand net: hand frames from the wrist markers, or the aligned body frame (see docs/labeling.md)")
     train.add_argument("--hand-placement", type=float, help="actors' hand-marker placement noise, metres (default: the template's)")
     train.add_argument("--align", default="teacher", choices=["teacher", "none"],
                        help="undo the true root rotation (teacher) or learn yaw invariance (none)")

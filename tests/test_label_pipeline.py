@@ -76,7 +76,7 @@ def test_staged_pipeline_with_oracle_nets_recovers_the_truth(batch_frames):
     assert (take.labels < 0).any() and (take.labels >= 53).any()
     assert abs(np.arctan2(take.local_rot[0, 0, 1, 0], take.local_rot[0, 0, 0, 0])) > 0.5  # turned: hand frames matter
     out = label_take(RawTake(take.points, take.offsets, take.rate), oracle_model(take),
-                     LabelConfig(batch_frames=batch_frames, use_features=False))
+                     LabelConfig(batch_frames=batch_frames, use_features=False, refine_alignment=False))
     np.testing.assert_array_equal(out.point_labels, take.labels)
     np.testing.assert_allclose(out.markers, take.labeled, atol=1e-6)
     assert (out.point_confidence > 0.5).all()
@@ -89,7 +89,7 @@ def test_hand_labels_need_the_hand_frames():
     model = oracle_model(take)
     model.body.table_labels = torch.where(torch.isin(model.body.table_labels, torch.tensor([25, 26, 27, 28, 16, 15, 17, 18])),
                                           -1, model.body.table_labels)
-    out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(use_tracklets=False))
+    out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(use_tracklets=False, refine_alignment=False))
     hands = take.labels >= 53
     assert (out.point_labels[hands] != take.labels[hands]).mean() > 0.5
 
@@ -185,3 +185,26 @@ def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_pat
     for row in ("full (tracklets", "without tracklets", "lambda=0", "q=0", "q=2", "SOMA-like"):
         assert row in out
     assert "body F1" in out and "hand F1" in out
+
+
+def test_root_fit_recovers_the_residual_rotation_from_the_waist_markers(rng):
+    from romo.labeling.pipeline import _root_fit
+    from romo.synth.rotations import axis_angle_to_matrix
+
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS})
+    W = len(model.waist_index)
+    assert W == 6
+    B = 4
+    R = axis_angle_to_matrix(rng.normal(0, 0.3, (B, 3))).astype(np.float32)
+    pts = np.einsum("bij,mj->bmi", R, model.waist_rest - model.waist_rest.mean(0)) + 0.1  # (B, W, 3)
+    rows = np.zeros((B * W, 54), np.float32)
+    rows[np.arange(B * W), np.tile(model.waist_index, B)] = 0.9
+    rows[3, model.waist_index[3]] = 0.1  # one marker unsure: left out, the other 5 suffice
+    slots = np.arange(B * W)
+    frame = np.repeat(np.arange(B), W)
+    R_fit, ok = _root_fit(model, rows, slots, None, None, frame, pts.reshape(-1, 3), B, LabelConfig())
+    assert ok.all()
+    np.testing.assert_allclose(R_fit, R, atol=1e-4)
+    rows[:W] = 0  # frame 0: nothing found
+    R_fit, ok = _root_fit(model, rows, slots, None, None, frame, pts.reshape(-1, 3), B, LabelConfig())
+    assert not ok[0] and ok[1:].all() and (R_fit[0] == np.eye(3)).all()

@@ -170,3 +170,17 @@ def test_label_runtime_is_linear_in_frames(rng):
 def test_bad_input_raises_value_error(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_tracklets_pool_noisy_confidences_on_a_toy_take():
+    from romo.synth.toy import ToyConfig, noisy_confidences, synthetic_cloud
+
+    cfg = ToyConfig(frames=120, seed=3)
+    rng = np.random.default_rng(cfg.seed)
+    points, offsets, truth = synthetic_cloud(cfg, rng)
+    conf = noisy_confidences(truth, cfg.markers, rng, offsets)
+    single = np.where(conf.argmax(1) == cfg.markers, -1, conf.argmax(1))
+    ids = build_tracklets(points, offsets, window=4, th_pos=0.06)
+    labels, _ = tracklet_labels(ids, offsets, conf.astype(np.float32), q=1.0)
+    assert (labels == truth).mean() > 0.9
+    assert (labels == truth).mean() > (single == truth).mean() - 0.02

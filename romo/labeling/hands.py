@@ -50,17 +50,51 @@ class HandRig:
         return cls(rest[wrist_index["right"]], rest[finger_index["right"]].mean(0), wrist_index, finger_index)
 
 
-def fit_hand_frames(observed: np.ndarray, rig: HandRig, min_markers: int = 3,
-                    max_rms: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rigid fits of the rest wrist markers to observed ones (right-hand convention; mirror
-    a left hand's markers first).
+def rigid_fit(observed: np.ndarray, rest: np.ndarray, weights, min_markers: int = 3,
+              max_rms: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weighted rigid fits (Kabsch, C++) of rest marker positions to observed ones.
 
     Args:
-        observed: (B, 4, 3) metres, NaN where a marker is not seen.
-        max_rms: metres; fits whose WRIST_WEIGHTS-weighted RMS residual is larger are not ok.
+        observed: (B, M, 3) metres, NaN where a marker is not seen.
+        rest: (M, 3) metres; weights: (M,) per-marker weights.
+        max_rms: metres; fits whose weighted RMS residual is larger are not ok.
     Returns:
         R (B, 3, 3), t (B, 3) with observed ~ R @ rest + t, and ok (B,) bool (at least
         min_markers seen and within max_rms; elsewhere R = I, t = 0).
+    """
+    observed = np.asarray(observed, np.float32)
+    M = len(rest)
+    if observed.ndim != 3 or observed.shape[1:] != (M, 3):
+        raise ValueError(f"observed: expected shape (B, {M}, 3), got {observed.shape}")
+    seen = np.isfinite(observed).all(-1)
+    ok = seen.sum(1) >= min_markers
+    w = (seen & ok[:, None]) * np.asarray(weights, np.float64)
+    n = np.maximum(w.sum(1, keepdims=True), 1e-12)
+    obs = np.where(seen[..., None], observed, 0).astype(np.float64)
+    rest = np.broadcast_to(np.asarray(rest, np.float64), obs.shape)
+    mo = (w[..., None] * obs).sum(1) / n
+    mr = (w[..., None] * rest).sum(1) / n
+    R = kernels.kabsch(np.ascontiguousarray(rest - mr[:, None]), np.ascontiguousarray(obs - mo[:, None]), np.ascontiguousarray(w))
+    t = mo - np.einsum("bij,bj->bi", R, mr)
+    if max_rms is not None:
+        res = np.linalg.norm(np.einsum("bij,bmj->bmi", R, rest) + t[:, None] - obs, axis=-1) ** 2
+        rms = np.sqrt((w * res).sum(1) / np.maximum(w.sum(1), 1e-12))
+        ok = ok & (rms <= max_rms)
+    R[~ok] = np.eye(3)
+    t[~ok] = 0
+    return R.astype(np.float32), t.astype(np.float32), ok
+
+
+def fit_hand_frames(observed: np.ndarray, rig: HandRig, min_markers: int = 3,
+                    max_rms: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rigid fits of the rest wrist markers to observed ones (right-hand convention; mirror
+    a left hand's markers first): rigid_fit with the WRIST_WEIGHTS.
+
+    Args:
+        observed: (B, 4, 3) metres, NaN where a marker is not seen.
+        max_rms: metres; fits whose weighted RMS residual is larger are not ok.
+    Returns:
+        R (B, 3, 3), t (B, 3) with observed ~ R @ rest + t, and ok (B,) bool.
 
     The hand-back markers weigh 1, the wrist markers 0.2 (WRIST_WEIGHTS): the wrist
     markers sit on the forearm, so they leave the hand's rigid frame when the wrist
@@ -69,24 +103,7 @@ def fit_hand_frames(observed: np.ndarray, rig: HandRig, min_markers: int = 3,
     observed = np.asarray(observed, np.float32)
     if observed.ndim != 3 or observed.shape[1:] != (4, 3):
         raise ValueError(f"observed: expected shape (B, 4, 3), got {observed.shape}")
-    seen = np.isfinite(observed).all(-1)
-    ok = seen.sum(1) >= min_markers
-    w = (seen & ok[:, None]) * np.asarray(WRIST_WEIGHTS, np.float64)
-    n = np.maximum(w.sum(1, keepdims=True), 1)
-    obs = np.where(seen[..., None], observed, 0).astype(np.float64)
-    rest = np.broadcast_to(rig.wrist.astype(np.float64), obs.shape)
-    mo = (w[..., None] * obs).sum(1) / n
-    mr = (w[..., None] * rest).sum(1) / n
-    R = kernels.kabsch(np.ascontiguousarray(rest - mr[:, None]), np.ascontiguousarray(obs - mo[:, None]), np.ascontiguousarray(w))
-    R[~ok] = np.eye(3)
-    t = mo - np.einsum("bij,bj->bi", R, mr)
-    if max_rms is not None:
-        res = np.linalg.norm(np.einsum("bij,bmj->bmi", R, rest) + t[:, None] - obs, axis=-1) ** 2
-        rms = np.sqrt((w * res).sum(1) / np.maximum(w.sum(1), 1e-12))
-        ok = ok & (rms <= max_rms)
-        R[~ok] = np.eye(3)
-    t[~ok] = 0
-    return R.astype(np.float32), t.astype(np.float32), ok
+    return rigid_fit(observed, rig.wrist, WRIST_WEIGHTS, min_markers, max_rms)
 
 
 def fill_missing_frames(R: np.ndarray, t: np.ndarray, ok: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -14,6 +14,8 @@ import os
 import pathlib
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from romo.bodies import default_template
 from romo.labeling.hands import HandRig
 
@@ -87,6 +89,16 @@ class LabelingModel:
     @property
     def staged(self) -> bool:
         return self.whole is None
+
+    @functools.cached_property
+    def waist_index(self) -> np.ndarray:
+        """Layout indices of the waist markers (*FWT, *BWT) the root fit uses."""
+        return np.array([i for i, n in enumerate(self.marker_names) if n.endswith(("FWT", "BWT"))])
+
+    @functools.cached_property
+    def waist_rest(self) -> np.ndarray:
+        """(W, 3) rest positions of the waist markers (default template, metres)."""
+        return default_template().layout.rest_positions[self.waist_index].astype(np.float32)
 
     @functools.cached_property
     def rig(self) -> HandRig:

@@ -19,7 +19,7 @@ import numpy as np
 
 from romo import kernels
 from romo.kernels import repack
-from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, to_hand_frame
+from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, to_hand_frame
 from romo.labeling.tracklets import TrackletConfig
 from romo.takes import LabeledTake, RawTake
 
@@ -32,10 +32,19 @@ class LabelConfig:
     sinkhorn_iters: iterations of the inference Sinkhorn.
     route_threshold: a point goes to each part net whose segmentation probability exceeds
         this (soft routing, see _staged_batch); 0.5 and over routes each point to at most one.
+    hand_min_confidence, hand_max_rms: how the hand frames pick wrist markers from the
+        body net and reject bad fits (metres), see _hand_frames.
+    refine_alignment: after a first body pass, fit the root rotation to the waist markers
+        the body net found (refine_min_confidence) and run segmentation and body net again
+        in the corrected frame (see _root_fit); twice the cost of those two nets.
     """
 
     batch_frames: int = 256
     route_threshold: float = 0.05
+    hand_min_confidence: float = 0.2
+    hand_max_rms: float = 0.03
+    refine_alignment: bool = False
+    refine_min_confidence: float = 0.5
     use_tracklets: bool = True
     use_features: bool = True
     sinkhorn_iters: int = 20
@@ -77,6 +86,42 @@ def _hand_frames(body_rows: np.ndarray, body_frame: np.ndarray, body_pts: np.nda
     return fill_missing_frames(*fit_hand_frames(wrist, rig, max_rms=max_rms))
 
 
+def _segment_and_body(model, aligned: np.ndarray, mask: np.ndarray, config: LabelConfig):
+    """Segmentation weights {"body", "left", "right"} (B, n) and the body net's run on the
+    points routed to it: (rows (V_b, 54), slots (V_b,) among the batch's valid points,
+    weights (V_b,), features (V_b, d))."""
+    import torch
+
+    with torch.no_grad():
+        prob = torch.softmax(model.segmenter(torch.from_numpy(aligned), torch.from_numpy(mask)), -1).numpy()
+    weight = {"body": prob[..., 0] + prob[..., 3], "left": prob[..., 1], "right": prob[..., 2]}
+    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1
+    keep = mask & (weight["body"] > config.route_threshold)
+    bp, bm, bslot, bw = repack(aligned, keep, slot, weight["body"], fill=(0, -1, 0))
+    rows, f = _part_confidences(model.body, bp, bm, config.sinkhorn_iters)
+    return weight, (rows, bslot[bm], bw[bm], f)
+
+
+def _root_fit(model, rows, slots, weights, feats, frame: np.ndarray, aligned_flat: np.ndarray, n_frames: int,
+              config: LabelConfig):
+    """The residual root rotation per frame (B, 3, 3) and where it was fitted (B,): the
+    waist markers (80 % on the pelvis) the body net is sure of (at least
+    config.refine_min_confidence; the most confident point per marker) fitted rigidly
+    to their rest positions. Identity where fewer than 3 are found or the fit's RMS
+    exceeds 3 cm."""
+    idx = model.waist_index
+    found = np.full((n_frames, len(idx), 3), np.nan, np.float32)
+    fr = frame[slots]
+    for j, mk in enumerate(idx):
+        c = rows[:, mk]
+        best = np.full(n_frames, -1.0)
+        np.maximum.at(best, fr, c)
+        hit = (c >= config.refine_min_confidence) & (c == best[fr])
+        found[fr[hit], j] = aligned_flat[slots[hit]]
+    R, _, ok = rigid_fit(found, model.waist_rest, np.ones(len(idx)), 3, 0.03)
+    return R, ok
+
+
 def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):
     """RoMo's stages on one padded batch of centred frames: align, segment, body net, hand
     frames, hand net. Returns per valid point (in batch order) the confidences over the
@@ -97,10 +142,14 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     x, m = torch.from_numpy(pts), torch.from_numpy(mask)
     with torch.no_grad():
         aligned = torch.einsum("bji,bnj->bni", rotation(model.aligner(x, m)), x) * m[..., None] if model.aligner is not None else x
-        prob = torch.softmax(model.segmenter(aligned, m), -1).numpy()
     aligned = aligned.numpy()
-    weight = {"body": prob[..., 0] + prob[..., 3], "left": prob[..., 1], "right": prob[..., 2]}
     frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
+    weight, body_run = _segment_and_body(model, aligned, mask, config)
+    if config.refine_alignment:
+        R, ok = _root_fit(model, *body_run, frame, aligned[mask], B, config)
+        aligned = np.einsum("bji,bnj->bni", R, aligned).astype(np.float32) * mask[..., None]
+        if ok.any():
+            weight, body_run = _segment_and_body(model, aligned, mask, config)
     V = int(mask.sum())
     rig = model.rig
     n_body, n_finger = 53, len(rig.finger_index["right"])
@@ -111,20 +160,24 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1  # index of each valid point among the V
     tau = config.route_threshold
 
-    body_keep = mask & (weight["body"] > tau)
-    bp, bm, bslot, bw = repack(aligned, body_keep, slot, weight["body"], fill=(0, -1, 0))
-    rows, f = _part_confidences(model.body, bp, bm, config.sinkhorn_iters)
-    idx, w = bslot[bm], bw[bm][:, None]
+    rows, idx, w, f = body_run
+    w = w[:, None]
     conf[idx, :n_body] = w * rows[:, :-1]
     conf[idx, L] = w[:, 0] * rows[:, -1]
     feats[idx, :d_body] = f
     raw_flat = pts[mask]
 
     hand_in, hand_mask, hand_slot, hand_weight = [], [], [], []
+    in_body_frame = model.configs.get("hand", {}).get("hand_frame", "wrist") == "body"
     for side in ("left", "right"):
-        R, t, _ = _hand_frames(rows, frame[idx], raw_flat[idx], B, rig, side)
+        if in_body_frame:  # the hand net was trained on aligned clouds centred on themselves
+            R, t = np.broadcast_to(np.eye(3, dtype=np.float32), (B, 3, 3)), np.full((B, 3), np.nan, np.float32)
+            base = aligned
+        else:
+            R, t, _ = _hand_frames(rows, frame[idx], raw_flat[idx], B, rig, side, config.hand_min_confidence, config.hand_max_rms)
+            base = pts
         keep = mask & (weight[side] > tau)
-        src = pts @ MIRROR.T if side == "left" else pts
+        src = base @ MIRROR.T if side == "left" else base
         hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
         hand_in.append(to_hand_frame(hp, hm, R, t, rig))
         hand_mask.append(hm)

@@ -72,13 +72,18 @@ def body_batch(fb: FrameBatch, rng: np.random.Generator, noise_deg: float = 4.0,
 
 
 def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float = 3.0, ghost_share: float = 0.5,
-               ghost_radius: float = 0.04, leak: float = 0.01):
+               ghost_radius: float = 0.04, leak: float = 0.01, frame: str = "wrist", body_noise_deg: float = 10.0):
     """The hand net's input, two samples per frame (left mirrored, then right): a hand's
     finger points, plus a share of the ghosts whose nearest marker point is of that hand
     (within ghost_radius metres) and a share `leak` of other points within 15 cm, in the hand frame
     fitted to the true wrist markers with a rotation error of std noise_deg. Frames where
     fewer than 3 wrist markers are seen keep no points. Returns (points, mask, labels)
-    with labels 0..F-1 in finger order, -1 otherwise."""
+    with labels 0..F-1 in finger order, -1 otherwise.
+
+    frame="body": no hand frame; the clouds stay in the body's aligned frame (true root
+    rotation with an error of std body_noise_deg), mirrored for the left hand and
+    centred on their own mean, as the pipeline gives them when the model's hand net
+    was trained so."""
     from romo.labeling.hands import MIRROR, fit_hand_frames, to_hand_frame
 
     B, n, _ = fb.points.shape
@@ -89,8 +94,24 @@ def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float =
     nearest = d.argmin(2)
     near_part = np.take_along_axis(fb.parts, nearest, 1)
     near_ok = np.take_along_axis(d, nearest[..., None], 2)[..., 0] < ghost_radius
+    if frame not in ("wrist", "body"):
+        raise ValueError(f"hand_batch: frame must be 'wrist' or 'body', got {frame!r}")
+    aligned = aligned_points(fb, body_noise_deg, rng) if frame == "body" else None
     outs = []
     for side, part in (("left", 1), ("right", 2)):
+        if frame == "body":
+            pts = aligned @ MIRROR.T if side == "left" else aligned
+            fingers = fb.mask & (fb.parts == part)
+            ok = fingers.any(1)
+            centre = np.where(fingers[..., None], pts, 0).sum(1) / np.maximum(fingers.sum(1), 1)[:, None]
+            near = np.linalg.norm(pts - centre[:, None], axis=-1) < 0.15
+            ghost = (fb.parts == 3) & (near_part == part) & near_ok & (rng.random((B, n)) < ghost_share)
+            keep = fb.mask & ok[:, None] & (fingers | ghost | (near & (rng.random((B, n)) < leak)))
+            own = np.where(keep[..., None], pts, 0).sum(1) / np.maximum(keep.sum(1), 1)[:, None]
+            local = np.where(keep[..., None], pts - own[:, None], 0).astype(np.float32)
+            labels = np.where(fb.parts == part, fb.labels - rig.finger_index[side][0], -1)
+            outs.append((local, keep, labels))
+            continue
         pts = fb.points @ MIRROR.T if side == "left" else fb.points
         wrist = np.full((B, 4, 3), np.nan, np.float32)
         for j, m in enumerate(rig.wrist_index[side]):

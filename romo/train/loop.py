@@ -54,6 +54,8 @@ class LabelerTrainConfig:
     a norm of grad_clip (0: no clipping).
     hand_placement: metres, the actors' hand-marker placement noise (None: the default
         template's ActorVariation.hand_placement).
+    hand_frame: the hand task's frame: "wrist" (hand frames from the wrist markers) or
+        "body" (the aligned body frame, each hand centred on itself; see hand_batch).
     """
 
     task: str = "labeler"
@@ -68,6 +70,7 @@ class LabelerTrainConfig:
     grad_clip: float = 1.0
     canonical_weight: float = 10.0
     hand_placement: float | None = None
+    hand_frame: str = "wrist"
     profile: str = "production"
     frames_per_take: int = 600
     batches_per_take: int = 20
@@ -89,6 +92,8 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.profile: expected production, grab, clean or mixed, got {self.profile!r}")
         if self.rotate not in ("take", "frame", "none"):
             raise ValueError(f"LabelerTrainConfig.rotate: expected 'take', 'frame' or 'none', got {self.rotate!r}")
+        if self.hand_frame not in ("wrist", "body"):
+            raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist' or 'body', got {self.hand_frame!r}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_placement: expected >= 0 metres or None, got {self.hand_placement}")
         if not self.align_noise_deg >= 0:
@@ -148,7 +153,7 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     elif cfg.task == "body":
         arrays = body_batch(b, rng, cfg.align_noise_deg)
     elif cfg.task == "hand":
-        arrays = hand_batch(b, source.hand_rig, rng)
+        arrays = hand_batch(b, source.hand_rig, rng, frame=cfg.hand_frame)
     else:
         pts = aligned_points(b, cfg.align_noise_deg, rng) if cfg.align == "teacher" else b.points
         arrays = pts, b.mask, (b.parts if cfg.task == "segmenter" else b.labels)
