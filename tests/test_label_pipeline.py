@@ -202,9 +202,9 @@ def test_root_fit_recovers_the_residual_rotation_from_the_waist_markers(rng):
     rows[3, model.waist_index[3]] = 0.1  # one marker unsure: left out, the other 5 suffice
     slots = np.arange(B * W)
     frame = np.repeat(np.arange(B), W)
-    R_fit, ok = _root_fit(model, rows, slots, None, None, frame, pts.reshape(-1, 3), B, LabelConfig())
+    R_fit, ok = _root_fit(model, rows, slots, frame, pts.reshape(-1, 3), B, LabelConfig())
     assert ok.all()
     np.testing.assert_allclose(R_fit, R, atol=1e-4)
     rows[:W] = 0  # frame 0: nothing found
-    R_fit, ok = _root_fit(model, rows, slots, None, None, frame, pts.reshape(-1, 3), B, LabelConfig())
+    R_fit, ok = _root_fit(model, rows, slots, frame, pts.reshape(-1, 3), B, LabelConfig())
     assert not ok[0] and ok[1:].all() and (R_fit[0] == np.eye(3)).all()

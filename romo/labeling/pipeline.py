@@ -68,19 +68,28 @@ def _part_confidences(net, pts: np.ndarray, mask: np.ndarray, iters: int):
     return _sinkhorn_rows(scores, float(net.dustbin.detach()), iters, counts), f.numpy()[mask]
 
 
+def _most_confident_points(rows: np.ndarray, frame: np.ndarray, points: np.ndarray, labels, n_frames: int,
+                           min_confidence: float) -> np.ndarray:
+    """(n_frames, M, 3): for each of the M labels, the point of each frame with its highest
+    confidence, where that reaches min_confidence (NaN elsewhere).
+    rows (V, L + 1) confidences, frame (V,) frame of each point, points (V, 3)."""
+    out = np.full((n_frames, len(labels), 3), np.nan, np.float32)
+    for j, m in enumerate(labels):
+        c = rows[:, m]
+        best = np.full(n_frames, -1.0)
+        np.maximum.at(best, frame, c)
+        hit = (c >= min_confidence) & (c == best[frame])
+        out[frame[hit], j] = points[hit]
+    return out
+
+
 def _hand_frames(body_rows: np.ndarray, body_frame: np.ndarray, body_pts: np.ndarray, n_frames: int,
                  rig: HandRig, side: str, min_confidence: float = 0.2, max_rms: float = 0.03):
     """Hand frames (R, t, fitted) per frame of a batch from the body net's confidences:
     each wrist marker is the body point of its frame with its highest confidence (when at
     least min_confidence). A fit whose weighted RMS residual exceeds max_rms metres (a
     wrong pick) is dropped, and the frame borrows a neighbour's rotation."""
-    wrist = np.full((n_frames, 4, 3), np.nan, np.float32)
-    for j, m in enumerate(rig.wrist_index[side]):
-        c = body_rows[:, m]
-        best = np.full(n_frames, -1.0)
-        np.maximum.at(best, body_frame, c)
-        hit = (c >= min_confidence) & (c == best[body_frame])
-        wrist[body_frame[hit], j] = body_pts[hit]
+    wrist = _most_confident_points(body_rows, body_frame, body_pts, rig.wrist_index[side], n_frames, min_confidence)
     if side == "left":
         wrist = wrist @ MIRROR.T
     return fill_missing_frames(*fit_hand_frames(wrist, rig, max_rms=max_rms))
@@ -102,23 +111,17 @@ def _segment_and_body(model, aligned: np.ndarray, mask: np.ndarray, config: Labe
     return weight, (rows, bslot[bm], bw[bm], f)
 
 
-def _root_fit(model, rows, slots, weights, feats, frame: np.ndarray, aligned_flat: np.ndarray, n_frames: int,
+def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, aligned_flat: np.ndarray, n_frames: int,
               config: LabelConfig):
     """The residual root rotation per frame (B, 3, 3) and where it was fitted (B,): the
     waist markers (80 % on the pelvis) the body net is sure of (at least
     config.refine_min_confidence; the most confident point per marker) fitted rigidly
     to their rest positions. Identity where fewer than 3 are found or the fit's RMS
-    exceeds 3 cm."""
-    idx = model.waist_index
-    found = np.full((n_frames, len(idx), 3), np.nan, np.float32)
-    fr = frame[slots]
-    for j, mk in enumerate(idx):
-        c = rows[:, mk]
-        best = np.full(n_frames, -1.0)
-        np.maximum.at(best, fr, c)
-        hit = (c >= config.refine_min_confidence) & (c == best[fr])
-        found[fr[hit], j] = aligned_flat[slots[hit]]
-    R, _, ok = rigid_fit(found, model.waist_rest, np.ones(len(idx)), 3, 0.03)
+    exceeds 3 cm. rows: the body net's confidences of the points at `slots` among the
+    batch's valid points (frame, aligned_flat: per valid point)."""
+    found = _most_confident_points(rows, frame[slots], aligned_flat[slots], model.waist_index, n_frames,
+                                   config.refine_min_confidence)
+    R, _, ok = rigid_fit(found, model.waist_rest, np.ones(len(model.waist_index)), 3, 0.03)
     return R, ok
 
 
@@ -146,7 +149,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
     weight, body_run = _segment_and_body(model, aligned, mask, config)
     if config.refine_alignment:
-        R, ok = _root_fit(model, *body_run, frame, aligned[mask], B, config)
+        R, ok = _root_fit(model, body_run[0], body_run[1], frame, aligned[mask], B, config)
         aligned = np.einsum("bji,bnj->bni", R, aligned).astype(np.float32) * mask[..., None]
         if ok.any():
             weight, body_run = _segment_and_body(model, aligned, mask, config)
