@@ -157,3 +157,21 @@ def test_attention_matches_torch_multihead_attention(batch):
         y = x + a
         y = (y + block.ff(block.norm2(y))) * mask[..., None]
     torch.testing.assert_close(ours, y, atol=1e-5, rtol=1e-5)
+
+
+def test_canonical_loss_is_zero_at_the_truth_and_ignores_far_ghosts():
+    from romo.nets.align import canonical_loss
+    from romo.synth.rotations import axis_angle_to_matrix
+
+    g = torch.Generator().manual_seed(4)
+    pts = torch.randn(2, 6, 3, generator=g) * 0.3
+    pts[0, 5] = torch.tensor([3.0, 0.0, 0.0])  # a static ghost far from the body
+    mask = torch.ones(2, 6, dtype=torch.bool)
+    R = torch.from_numpy(axis_angle_to_matrix(np.array([[0.2, 0.5, -1.0], [1.5, 0.0, 0.3]]))).float()
+    truth = torch.einsum("bji,bnj->bni", R, pts)[..., 1:]
+    assert canonical_loss(truth, pts, mask, R).item() == pytest.approx(0.0, abs=1e-10)
+    off = truth.clone()
+    off[0, 5] += 10.0  # the far ghost's prediction does not count
+    assert canonical_loss(off, pts, mask, R).item() == pytest.approx(0.0, abs=1e-10)
+    off[1, 0, 0] += 0.1  # a near point's does: 0.01 m^2 over the 11 near points
+    assert canonical_loss(off, pts, mask, R).item() == pytest.approx(0.01 / 11, rel=1e-4)
