@@ -130,8 +130,8 @@ def _eval_label(args: argparse.Namespace) -> int:
         raise ValueError("data not found: pass --data or set ROMO_SHARED_DATA")
     model = load_model(args.model)
     baseline = load_model(args.baseline) if args.baseline else None
-    for profile in args.profiles:
-        template, takes = held_out_takes(data, profile, args.takes, args.frames)
+    template, by_profile = held_out_takes(data, args.profiles, args.takes, args.frames)
+    for profile, takes in by_profile.items():
         print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames "
               f"({sum(len(t.points) for t in takes)} points)")
         results = evaluate(model, takes, template.layout.parts, ABLATIONS)

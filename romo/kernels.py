@@ -100,3 +100,11 @@ def repack(points: np.ndarray, keep: np.ndarray, *per_point: np.ndarray, fill=(0
     for arr, f in zip(per_point, fill[1:] + (fill[-1],) * len(per_point)):
         out.append(np.where(mask, np.take_along_axis(arr, order, 1), f))
     return tuple(out)
+
+
+def centre_frames(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Padded frames (B, n, 3) metres, mask (B, n) -> (each frame minus the mean of its valid
+    points, float32, padding 0; the means (B, 3), 0 for an empty frame)."""
+    counts = mask.sum(1)
+    centre = np.where(mask[..., None], points, 0).sum(1) / np.maximum(counts, 1)[:, None]
+    return np.where(mask[..., None], points - centre[:, None], 0).astype(np.float32), centre

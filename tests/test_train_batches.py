@@ -48,3 +48,14 @@ def test_hand_markers_are_placed_more_precisely_than_body_markers(rng):
     body = body[~np.isin(body, np.r_[rig.wrist_index["left"], rig.wrist_index["right"]])]
     np.testing.assert_allclose(per_marker[on_hand].mean(), 0.005, rtol=0.15)
     np.testing.assert_allclose(per_marker[body].mean(), 0.015, rtol=0.15)
+
+
+def test_centre_frames_ignores_padding():
+    from romo.kernels import centre_frames
+
+    pts = np.array([[[1.0, 0, 0], [3.0, 2, 0], [99, 99, 99]], [[5.0, 5, 5], [0, 0, 0], [0, 0, 0]]], np.float32)
+    mask = np.array([[True, True, False], [False, False, False]])
+    out, centre = centre_frames(pts, mask)
+    np.testing.assert_allclose(centre, [[2, 1, 0], [0, 0, 0]])
+    np.testing.assert_allclose(out[0, :2], [[-1, -1, 0], [1, 1, 0]])
+    assert out.dtype == np.float32 and (out[0, 2] == 0).all() and (out[1] == 0).all()

@@ -59,9 +59,10 @@ def format_table(results) -> str:
     return "\n".join(lines)
 
 
-def held_out_takes(data_dir: pathlib.Path, profile: str, n_takes: int, frames: int, seed: int = 12345):
-    """Synthetic takes from the held-out motions only (one heading per take)."""
+def held_out_takes(data_dir: pathlib.Path, profiles, n_takes: int, frames: int, seed: int = 12345):
+    """(template, {profile: takes}): synthetic takes from the held-out motions only (one
+    heading per take), the motions read once for all profiles."""
     from romo.train.loop import TakeSource
 
     source = TakeSource(data_dir, held_out=True)
-    return source.template, [source.take(seed + i, profile, frames) for i in range(n_takes)]
+    return source.template, {p: [source.take(seed + i, p, frames) for i in range(n_takes)] for p in profiles}

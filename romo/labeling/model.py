@@ -38,19 +38,14 @@ def _read(path):
 
 
 def _build(task: str, cfg: dict, state: dict, where: str):
-    from romo.nets.align import AlignmentNet
-    from romo.nets.labeler import LabelerNet
-    from romo.nets.segment import SegmentationNet
-    from romo.train.loop import N_LABELS
+    """The network `romo train` makes for a saved configuration, with its weights loaded."""
+    from romo.train.loop import LabelerTrainConfig, build_model
 
-    if task == "aligner":
-        net = AlignmentNet(cfg["width"], cfg["depth"], cfg["k"])
-    elif task == "segmenter":
-        net = SegmentationNet(cfg["width"], cfg["depth"], cfg["k"])
-    elif task in N_LABELS:
-        net = LabelerNet(N_LABELS[task], cfg["width"], cfg["depth"], cfg["k"], cfg["sinkhorn_iters"])
-    else:
-        raise ValueError(f"{where}: unknown network task {task!r}")
+    known = {k: v for k, v in cfg.items() if k in LabelerTrainConfig.__dataclass_fields__}
+    try:
+        net = build_model(LabelerTrainConfig(**{**known, "task": task}))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"{where}: not a network configuration of this romo ({e})") from None
     try:
         net.load_state_dict(state)
     except RuntimeError as e:

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from romo import kernels
-from romo.kernels import repack
+from romo.kernels import centre_frames, repack
 from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, to_hand_frame
 from romo.labeling.tracklets import TrackletConfig
 from romo.takes import LabeledTake, RawTake
@@ -95,16 +95,29 @@ def _hand_frames(body_rows: np.ndarray, body_frame: np.ndarray, body_pts: np.nda
     return fill_missing_frames(*fit_hand_frames(wrist, rig, max_rms=max_rms))
 
 
-def _segment_and_body(model, aligned: np.ndarray, mask: np.ndarray, config: LabelConfig):
+def _aligned(model, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Centred frames (B, n, 3) turned by the inverse of the aligner's rotation (projected
+    onto SO(3)); unchanged when the model has no aligner."""
+    if model.aligner is None:
+        return pts
+    import torch
+
+    from romo.nets.align import rotation
+
+    x, m = torch.from_numpy(pts), torch.from_numpy(mask)
+    with torch.no_grad():
+        return np.ascontiguousarray((torch.einsum("bji,bnj->bni", rotation(model.aligner(x, m)), x) * m[..., None]).numpy())
+
+
+def _segment_and_body(model, aligned: np.ndarray, mask: np.ndarray, slot: np.ndarray, config: LabelConfig):
     """Segmentation weights {"body", "left", "right"} (B, n) and the body net's run on the
     points routed to it: (rows (V_b, 54), slots (V_b,) among the batch's valid points,
-    weights (V_b,), features (V_b, d))."""
+    weights (V_b,), features (V_b, d)). slot (B, n): each valid point's index among them."""
     import torch
 
     with torch.no_grad():
         prob = torch.softmax(model.segmenter(torch.from_numpy(aligned), torch.from_numpy(mask)), -1).numpy()
     weight = {"body": prob[..., 0] + prob[..., 3], "left": prob[..., 1], "right": prob[..., 2]}
-    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1
     keep = mask & (weight["body"] > config.route_threshold)
     bp, bm, bslot, bw = repack(aligned, keep, slot, weight["body"], fill=(0, -1, 0))
     rows, f = _part_confidences(model.body, bp, bm, config.sinkhorn_iters)
@@ -137,22 +150,16 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     this hand", so it adds nothing. Points on the wrist and the back of the hand, where
     body and hand meet, are thus labeled by both nets rather than lost to one.
     """
-    import torch
-
-    from romo.nets.align import rotation
-
     B = len(pts)
-    x, m = torch.from_numpy(pts), torch.from_numpy(mask)
-    with torch.no_grad():
-        aligned = torch.einsum("bji,bnj->bni", rotation(model.aligner(x, m)), x) * m[..., None] if model.aligner is not None else x
-    aligned = aligned.numpy()
+    aligned = _aligned(model, pts, mask)
     frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
-    weight, body_run = _segment_and_body(model, aligned, mask, config)
+    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1  # index of each valid point among the V
+    weight, body_run = _segment_and_body(model, aligned, mask, slot, config)
     if config.refine_alignment:
         R, ok = _root_fit(model, body_run[0], body_run[1], frame, aligned[mask], B, config)
         aligned = np.einsum("bji,bnj->bni", R, aligned).astype(np.float32) * mask[..., None]
         if ok.any():
-            weight, body_run = _segment_and_body(model, aligned, mask, config)
+            weight, body_run = _segment_and_body(model, aligned, mask, slot, config)
     V = int(mask.sum())
     rig = model.rig
     n_body, n_finger = 53, len(rig.finger_index["right"])
@@ -160,7 +167,6 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     conf = np.zeros((V, L + 1), np.float32)
     d_body, d_hand = model.body.width, model.hand.width
     feats = np.zeros((V, d_body + 2 * d_hand), np.float32)
-    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1  # index of each valid point among the V
     tau = config.route_threshold
 
     rows, idx, w, f = body_run
@@ -207,15 +213,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
 
 def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):
     """One whole-cloud labeling net (optionally aligned first) on a padded batch."""
-    import torch
-
-    from romo.nets.align import rotation
-
-    x, m = torch.from_numpy(pts), torch.from_numpy(mask)
-    if model.aligner is not None:
-        with torch.no_grad():
-            x = torch.einsum("bji,bnj->bni", rotation(model.aligner(x, m)), x) * m[..., None]
-    return _part_confidences(model.whole, np.ascontiguousarray(x.numpy()), mask, config.sinkhorn_iters)
+    return _part_confidences(model.whole, _aligned(model, pts, mask), mask, config.sinkhorn_iters)
 
 
 def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -231,8 +229,7 @@ def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.nd
         mask = np.arange(pts.shape[1])[None] < counts[:, None]
         if not mask.any():
             continue
-        centre = np.where(mask[..., None], pts, 0).sum(1) / np.maximum(counts, 1)[:, None]
-        pts = np.where(mask[..., None], pts - centre[:, None], 0).astype(np.float32)
+        pts, _ = centre_frames(pts, mask)
         c, f = run(model, pts, mask, config)
         if conf is None:
             conf = np.zeros((P, c.shape[1]), np.float32)

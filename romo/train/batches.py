@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from romo.kernels import pad_ragged, repack
+from romo.kernels import centre_frames, pad_ragged, repack
 from romo.synth.takes import SynthTake
 
 
@@ -39,8 +39,7 @@ def sample_frames(take: SynthTake, layout_parts: np.ndarray, n_frames: int, rng:
     labels, _ = pad_ragged(take.labels[idx].astype(np.int64), offsets, fill=-1)
     parts = np.where(labels >= 0, np.asarray(layout_parts)[np.maximum(labels, 0)], 3).astype(np.int64)
     mask = np.arange(pts.shape[1])[None] < counts[:, None]
-    centre = np.where(mask[..., None], pts, 0).sum(1) / np.maximum(counts, 1)[:, None]
-    pts = np.where(mask[..., None], pts - centre[:, None], 0).astype(np.float32)
+    pts, centre = centre_frames(pts, mask)
     # The root's global rotation is its local one (it has no parent).
     return FrameBatch(pts, mask, parts, labels, take.local_rot[frames, 0].astype(np.float32), centre.astype(np.float32))
 

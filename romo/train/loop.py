@@ -168,14 +168,13 @@ def _validation_batch(source: TakeSource, cfg: LabelerTrainConfig, n_takes: int 
     n = max(p[0].shape[1] for p in parts)
 
     def pad(t, fill):
-        if cfg.task == "aligner" and t.ndim == 3 and t.shape[1:] == (3, 3):
-            return t
         widths = [(0, 0)] * t.ndim
         widths[1] = (0, n - t.shape[1])
         return torch.from_numpy(np.pad(t.numpy(), widths, constant_values=fill))
 
-    return (torch.cat([pad(p[0], 0) for p in parts]), torch.cat([pad(p[1], False) for p in parts]),
-            torch.cat([pad(p[2], -1) for p in parts]))
+    # The aligner's targets are per frame (B, 3, 3); every other target is per point.
+    target = [p[2] if cfg.task == "aligner" else pad(p[2], -1) for p in parts]
+    return torch.cat([pad(p[0], 0) for p in parts]), torch.cat([pad(p[1], False) for p in parts]), torch.cat(target)
 
 
 def label_accuracy(log_p: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor) -> float:
