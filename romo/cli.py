@@ -71,7 +71,8 @@ def _train(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
                              depth=args.depth, lr=args.lr, profile=args.profile, align=args.align, seed=args.seed,
-                             grad_clip=args.grad_clip, hand_placement=args.hand_placement, hand_frame=args.hand_frame)
+                             grad_clip=args.grad_clip, hand_placement=args.hand_placement, hand_frame=args.hand_frame,
+                             hand_noise_deg=args.hand_noise_deg, init_from=args.init_from)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -188,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth.set_defaults(func=_synth)
 
     train = sub.add_parser("train", help="train a network on synthetic takes made on the fly")
-    train.add_argument("what", choices=["aligner", "segmenter", "body", "hand", "labeler"],
+    train.add_argument("what", choices=["aligner", "segmenter", "body", "hand", "hand_aligner", "labeler"],
                        help="which network: the staged model's aligner, segmenter, body or hand net, or labeler (one net over all 73 labels)")
     train.add_argument("--out", required=True, help="folder for checkpoint.pt and config.json (resumed when present)")
     train.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA or ../shared/data)")
@@ -201,8 +202,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="corruption profile of the training takes (mixed: production and grab alternate)")
     train.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     train.add_argument("--grad-clip", type=float, default=1.0, help="clip gradients to this norm (0: no clipping)")
-    train.add_argument("--hand-frame", default="wrist", choices=["wrist", "body"],
-                       help="hand net: hand frames from the wrist markers, or the aligned body frame (see docs/labeling.md)")
+    train.add_argument("--hand-noise-deg", type=float, default=3.0, help="hand task: std of the hand frame's rotation error, degrees")
+    train.add_argument("--init-from", help="start from this checkpoint's weights (same task and size): fine-tuning")
+    train.add_argument("--hand-frame", default="wrist", choices=["wrist", "own", "body"],
+                       help="hand net: hand frames from the wrist markers, their rotation with each hand centred on itself (own: for a hand aligner), or the aligned body frame (see docs/labeling.md)")
     train.add_argument("--hand-placement", type=float, help="actors' hand-marker placement noise, metres (default: the template's)")
     train.add_argument("--align", default="teacher", choices=["teacher", "none"],
                        help="undo the true root rotation (teacher) or learn yaw invariance (none)")

@@ -70,8 +70,50 @@ def body_batch(fb: FrameBatch, rng: np.random.Generator, noise_deg: float = 4.0,
     return repack(pts, keep, labels)
 
 
+def _true_hand_frames(fb: FrameBatch, pts: np.ndarray, rig, side: str):
+    """Hand frames (R (B, 3, 3), t (B, 3), ok (B,)) fitted to the true wrist markers of one
+    side; pts: the batch's points, mirrored for the left hand."""
+    from romo.labeling.hands import fit_hand_frames
+
+    B = len(pts)
+    wrist = np.full((B, 4, 3), np.nan, np.float32)
+    for j, m in enumerate(rig.wrist_index[side]):
+        hit = fb.mask & (fb.labels == m)
+        has = hit.any(1)
+        wrist[has, j] = pts[has, hit[has].argmax(1)]
+    return fit_hand_frames(wrist, rig)
+
+
+def hand_align_batch(fb: FrameBatch, rig, rng: np.random.Generator, radius: float = 0.17, centre_noise: float = 0.01):
+    """The hand aligner's input, two samples per frame (left mirrored, then right), only
+    where the hand has a finger point and 3 wrist markers are seen: every point (any
+    part, ghosts too) within `radius` metres of the fingers' centroid (moved by a normal
+    error of std centre_noise metres per axis, as a segmentation leaves it), centred on
+    that centroid. Target: the hand frame fitted to the true wrist markers.
+    Returns (points (S, m, 3), mask (S, m), R (S, 3, 3)) float32 / bool."""
+    from romo.labeling.hands import MIRROR
+
+    outs = []
+    for side, part in (("left", 1), ("right", 2)):
+        pts = fb.points @ MIRROR.T if side == "left" else fb.points
+        R, _, ok = _true_hand_frames(fb, pts, rig, side)
+        fingers = fb.mask & (fb.parts == part)
+        ok &= fingers.any(1)
+        centre = np.where(fingers[..., None], pts, 0).sum(1) / np.maximum(fingers.sum(1), 1)[:, None]
+        centre = centre + rng.normal(0, centre_noise, centre.shape)
+        local = pts - centre[:, None]
+        keep = fb.mask & ok[:, None] & (np.linalg.norm(local, axis=-1) < radius)
+        outs.append((local[ok], keep[ok], R[ok]))
+    local = np.concatenate([o[0] for o in outs]).astype(np.float32)
+    keep = np.concatenate([o[1] for o in outs])
+    R = np.concatenate([o[2] for o in outs]).astype(np.float32)
+    pts, mask = repack(local, keep)
+    return pts, mask, R
+
+
 def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float = 3.0, ghost_share: float = 0.5,
-               ghost_radius: float = 0.04, leak: float = 0.01, frame: str = "wrist", body_noise_deg: float = 10.0):
+               ghost_radius: float = 0.04, leak: float = 0.01, frame: str = "wrist", body_noise_deg: float = 10.0,
+               centre_noise: float = 0.01):
     """The hand net's input, two samples per frame (left mirrored, then right): a hand's
     finger points, plus a share of the ghosts whose nearest marker point is of that hand
     (within ghost_radius metres) and a share `leak` of other points within 15 cm, in the hand frame
@@ -79,11 +121,16 @@ def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float =
     fewer than 3 wrist markers are seen keep no points. Returns (points, mask, labels)
     with labels 0..F-1 in finger order, -1 otherwise.
 
+    frame="own": the hand frame's rotation (with its error of std noise_deg, as a hand
+    aligner leaves it), but each cloud centred on the mean of its kept points (moved by
+    a normal error of std centre_noise metres per axis) instead of on the fitted
+    translation: what the pipeline gives when a hand aligner sets the frames.
+
     frame="body": no hand frame; the clouds stay in the body's aligned frame (true root
     rotation with an error of std body_noise_deg), mirrored for the left hand and
     centred on their own mean, as the pipeline gives them when the model's hand net
     was trained so."""
-    from romo.labeling.hands import MIRROR, fit_hand_frames, to_hand_frame
+    from romo.labeling.hands import MIRROR, to_hand_frame
 
     B, n, _ = fb.points.shape
     real = fb.mask & (fb.labels >= 0)
@@ -93,8 +140,8 @@ def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float =
     nearest = d.argmin(2)
     near_part = np.take_along_axis(fb.parts, nearest, 1)
     near_ok = np.take_along_axis(d, nearest[..., None], 2)[..., 0] < ghost_radius
-    if frame not in ("wrist", "body"):
-        raise ValueError(f"hand_batch: frame must be 'wrist' or 'body', got {frame!r}")
+    if frame not in ("wrist", "own", "body"):
+        raise ValueError(f"hand_batch: frame must be 'wrist', 'own' or 'body', got {frame!r}")
     aligned = aligned_points(fb, body_noise_deg, rng) if frame == "body" else None
     outs = []
     for side, part in (("left", 1), ("right", 2)):
@@ -112,18 +159,16 @@ def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float =
             outs.append((local, keep, labels))
             continue
         pts = fb.points @ MIRROR.T if side == "left" else fb.points
-        wrist = np.full((B, 4, 3), np.nan, np.float32)
-        for j, m in enumerate(rig.wrist_index[side]):
-            hit = fb.mask & (fb.labels == m)
-            has = hit.any(1)
-            wrist[has, j] = pts[has, hit[has].argmax(1)]
-        R, t, ok = fit_hand_frames(wrist, rig)
+        R, t, ok = _true_hand_frames(fb, pts, rig, side)
         # The fit's error turns the hand about itself (the frame's origin is far away).
         local = to_hand_frame(pts, fb.mask, R, t, rig) @ small_rotations(B, noise_deg, rng)
         ghost = (fb.parts == 3) & (near_part == part) & near_ok & (rng.random((B, n)) < ghost_share)
         # Segmentation errors happen at the hand's edge: only points near it leak in.
         leaked = (np.linalg.norm(local, axis=-1) < 0.15) & (rng.random((B, n)) < leak)
         keep = fb.mask & ok[:, None] & ((fb.parts == part) | ghost | leaked)
+        if frame == "own":
+            own = np.where(keep[..., None], local, 0).sum(1) / np.maximum(keep.sum(1), 1)[:, None]
+            local = (local - (own + rng.normal(0, centre_noise, own.shape))[:, None]).astype(np.float32)
         first = rig.finger_index[side][0]
         labels = np.where(fb.parts == part, fb.labels - first, -1)
         outs.append((np.where(keep[..., None], local, 0), keep, labels))

@@ -25,11 +25,13 @@ from romo.synth.occlusion import OcclusionStats
 from romo.synth.takes import make_take
 from romo.labeling.hands import HandRig
 from romo.synth.corrupt import profile as corruption_profile
-from romo.train.batches import aligned_points, body_batch, hand_batch, sample_frames
+from romo.train.batches import aligned_points, body_batch, hand_align_batch, hand_batch, sample_frames
 from romo.train.split import split
 
 
-TASKS = ("aligner", "segmenter", "body", "hand", "labeler")
+TASKS = ("aligner", "segmenter", "body", "hand", "hand_aligner", "labeler")
+# Tasks whose target is a rotation per sample (B, 3, 3) rather than a class per point.
+ROTATION_TASKS = ("aligner", "hand_aligner")
 N_LABELS = {"body": 53, "hand": 10, "labeler": 73}
 
 
@@ -44,6 +46,8 @@ class LabelerTrainConfig:
         "body": LabelerNet over the 53 body labels on the aligned body and ghost points;
         "hand": LabelerNet over the 10 finger labels on a hand cloud in its hand frame
             (romo.labeling.hands; left hands mirrored, so one net serves both);
+        "hand_aligner": AlignmentNet on the points around a hand (hand_align_batch), towards
+            the hand frame's rotation (the same losses as the aligner);
         "labeler": one LabelerNet over all 73 labels on the whole cloud (with align="none":
             the single-network, single-frame SOMA-like baseline).
     align: "teacher" undoes the true root rotation (with an error of std align_noise_deg)
@@ -54,8 +58,12 @@ class LabelerTrainConfig:
     a norm of grad_clip (0: no clipping).
     hand_placement: metres, the actors' hand-marker placement noise (None: the default
         template's ActorVariation.hand_placement).
-    hand_frame: the hand task's frame: "wrist" (hand frames from the wrist markers) or
-        "body" (the aligned body frame, each hand centred on itself; see hand_batch).
+    hand_frame: the hand task's frame: "wrist" (hand frames from the wrist markers),
+        "own" (their rotation, each hand centred on itself: for a model with a hand
+        aligner) or "body" (the aligned body frame, each hand centred on itself); see hand_batch.
+    hand_noise_deg: std of the hand frame's rotation error in the hand task, degrees.
+    init_from: a `romo train` checkpoint of the same task and network size whose weights
+        start this run (fine-tuning); None: random initialisation.
     """
 
     task: str = "labeler"
@@ -71,6 +79,8 @@ class LabelerTrainConfig:
     canonical_weight: float = 10.0
     hand_placement: float | None = None
     hand_frame: str = "wrist"
+    hand_noise_deg: float = 3.0
+    init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
     batches_per_take: int = 20
@@ -92,8 +102,10 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.profile: expected production, grab, clean or mixed, got {self.profile!r}")
         if self.rotate not in ("take", "frame", "none"):
             raise ValueError(f"LabelerTrainConfig.rotate: expected 'take', 'frame' or 'none', got {self.rotate!r}")
-        if self.hand_frame not in ("wrist", "body"):
-            raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist' or 'body', got {self.hand_frame!r}")
+        if self.hand_frame not in ("wrist", "own", "body"):
+            raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
+        if not self.hand_noise_deg >= 0:
+            raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_placement: expected >= 0 metres or None, got {self.hand_placement}")
         if not self.align_noise_deg >= 0:
@@ -153,7 +165,9 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     elif cfg.task == "body":
         arrays = body_batch(b, rng, cfg.align_noise_deg)
     elif cfg.task == "hand":
-        arrays = hand_batch(b, source.hand_rig, rng, frame=cfg.hand_frame)
+        arrays = hand_batch(b, source.hand_rig, rng, noise_deg=cfg.hand_noise_deg, frame=cfg.hand_frame)
+    elif cfg.task == "hand_aligner":
+        arrays = hand_align_batch(b, source.hand_rig, rng)
     else:
         pts = aligned_points(b, cfg.align_noise_deg, rng) if cfg.align == "teacher" else b.points
         arrays = pts, b.mask, (b.parts if cfg.task == "segmenter" else b.labels)
@@ -172,8 +186,7 @@ def _validation_batch(source: TakeSource, cfg: LabelerTrainConfig, n_takes: int 
         widths[1] = (0, n - t.shape[1])
         return torch.from_numpy(np.pad(t.numpy(), widths, constant_values=fill))
 
-    # The aligner's targets are per frame (B, 3, 3); every other target is per point.
-    target = [p[2] if cfg.task == "aligner" else pad(p[2], -1) for p in parts]
+    target = [p[2] if cfg.task in ROTATION_TASKS else pad(p[2], -1) for p in parts]
     return torch.cat([pad(p[0], 0) for p in parts]), torch.cat([pad(p[1], False) for p in parts]), torch.cat(target)
 
 
@@ -198,7 +211,7 @@ def build_model(cfg: LabelerTrainConfig):
     from romo.nets.align import AlignmentNet
     from romo.nets.segment import SegmentationNet
 
-    if cfg.task == "aligner":
+    if cfg.task in ROTATION_TASKS:
         return AlignmentNet(cfg.width, cfg.depth, cfg.k)
     if cfg.task == "segmenter":
         return SegmentationNet(cfg.width, cfg.depth, cfg.k)
@@ -210,7 +223,7 @@ def _loss(model, batch, cfg: LabelerTrainConfig) -> torch.Tensor:
     from romo.nets.segment import segmentation_loss
 
     pts, mask, target = batch
-    if cfg.task == "aligner":
+    if cfg.task in ROTATION_TASKS:
         M, canonical = model.predict(pts, mask)
         return alignment_loss(M, target) + cfg.canonical_weight * canonical_loss(canonical, pts, mask, target)
     if cfg.task == "segmenter":
@@ -224,7 +237,7 @@ def _validate(model, batch, cfg: LabelerTrainConfig) -> dict:
 
     pts, mask, target = batch
     with torch.no_grad():
-        if cfg.task == "aligner":
+        if cfg.task in ROTATION_TASKS:
             R = rotation(model(pts, mask))
             cos = ((torch.einsum("bij,bij->b", R, target) - 1) / 2).clamp(-1, 1)
             angle = torch.rad2deg(torch.arccos(cos))
@@ -261,6 +274,15 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
         schedule.load_state_dict(state["schedule"])
         step, metrics = state["step"], state["metrics"]
         log(f"resumed from step {step}")
+    elif cfg.init_from:
+        init = torch.load(cfg.init_from, map_location="cpu", weights_only=False)
+        if init.get("config", {}).get("task") != cfg.task:
+            raise ValueError(f"{cfg.init_from}: not a {cfg.task!r} checkpoint to start from")
+        try:
+            model.load_state_dict(init["model"])
+        except RuntimeError as e:
+            raise ValueError(f"{cfg.init_from}: its weights do not fit this network ({str(e).splitlines()[0]})") from None
+        log(f"initialised from {cfg.init_from} (step {init.get('step')})")
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement)
     val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies, hand_placement=cfg.hand_placement)
