@@ -7,6 +7,7 @@
 #include "nanoflann_compat.h"
 #include <numeric>
 #include <array>
+#include <unordered_map>
 
 namespace romo {
 namespace {
@@ -87,7 +88,7 @@ struct Span {
 }  // namespace
 
 TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_t T,
-                             const float* features, int64_t d, const TrackletParams& prm) {
+                             const float* features, int64_t d, const TrackletParams& prm, int64_t first_row) {
   const int64_t P = offsets[T];
   std::vector<FramePoints> frames(T);
   std::vector<std::unique_ptr<FrameTree>> trees(T);
@@ -127,7 +128,7 @@ TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_
     std::vector<std::pair<int32_t, float>> row;
     auto& cnt = cnt_f[t];
     cnt.assign(offsets[t + 1] - offsets[t], 0);
-    for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) {
+    for (int64_t p = std::max(offsets[t], first_row); p < offsets[t + 1]; ++p) {
       if (!is_valid(points + 3 * p)) continue;
       row.clear();
       for (int64_t s = std::max<int64_t>(0, t - prm.window); s < t; ++s) {
@@ -173,7 +174,8 @@ TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_
 }
 
 std::vector<int64_t> cluster_tracklets(const TrackletGraph& g, const float* points,
-                                       const int64_t* offsets, int64_t T, int64_t window) {
+                                       const int64_t* offsets, int64_t T, int64_t window,
+                                       const int64_t* fixed_ids, int64_t n_fixed, int64_t first_new_id) {
   const int64_t P = offsets[T];
   std::vector<int32_t> frame_of(P);
   for (int64_t t = 0; t < T; ++t)
@@ -256,14 +258,8 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& g, const float* poin
       failed_with[x][0] = y;
     }
   };
-  for (const SortedEdge& e : edges) {
-    int32_t a = owner[e.later], b = owner[e.earlier];
-    if (a == b || known_failure(a, b)) continue;
-    if (size[a] < size[b]) std::swap(a, b);  // b is the smaller: walk it
-    if (!can_merge(b, a)) {
-      remember_failure(a, b);
-      continue;
-    }
+  // Tracklet a absorbs b (no checks).
+  auto absorb = [&](int32_t a, int32_t b) {
     if (span_of[a] < 0) {
       if (free_spans.empty()) { spans.emplace_back(); free_spans.push_back(int32_t(spans.size() - 1)); }
       span_of[a] = free_spans.back();
@@ -288,45 +284,71 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& g, const float* poin
       free_spans.push_back(span_of[b]);
       span_of[b] = -1;
     }
+  };
+  // Tracklets carried over from earlier frames start whole, and two of them never
+  // merge: they were apart when their frames were clustered.
+  std::vector<char> fixed(P, 0);
+  {
+    std::unordered_map<int64_t, int32_t> first_of;  // fixed id -> its first point
+    for (int64_t p = 0; p < n_fixed; ++p) {
+      const int64_t id = fixed_ids[p];
+      if (id < 0 || !is_valid(points + 3 * p)) continue;
+      const auto [it, fresh] = first_of.emplace(id, static_cast<int32_t>(p));
+      if (!fresh) absorb(owner[it->second], static_cast<int32_t>(p));
+      fixed[owner[p]] = 1;
+    }
+  }
+  for (const SortedEdge& e : edges) {
+    int32_t a = owner[e.later], b = owner[e.earlier];
+    if (a == b || (fixed[a] && fixed[b]) || known_failure(a, b)) continue;
+    if (size[a] < size[b]) std::swap(a, b);  // b is the smaller: walk it
+    if (!can_merge(b, a)) {
+      remember_failure(a, b);
+      continue;
+    }
+    fixed[a] = fixed[a] || fixed[b];
+    absorb(a, b);
   }
 
+  // Carried tracklets keep their ids (their first point is a fixed one, as
+  // fixed points come first); new ones are numbered in order of first point.
   std::vector<int64_t> ids(P, -1), id_of_owner(P, -1);
-  int64_t n_ids = 0;
+  int64_t n_ids = first_new_id;
   for (int64_t p = 0; p < P; ++p) {
     if (!is_valid(points + 3 * p)) continue;
     int64_t& id = id_of_owner[owner[p]];
-    if (id < 0) id = n_ids++;
+    if (id < 0) id = p < n_fixed && fixed_ids[p] >= 0 ? fixed_ids[p] : n_ids++;
     ids[p] = id;
   }
   return ids;
 }
 
-void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
-                     const float* conf, int64_t L1, double q, int32_t* point_labels,
-                     std::vector<int32_t>& labels_per_tracklet) {
-  const int64_t L = L1 - 1;  // real labels; column L is the dustbin
-  int64_t n_tr = 0;
-  for (int64_t p = 0; p < P; ++p) n_tr = std::max(n_tr, ids[p] + 1);
-  // Members grouped by tracklet (counting sort keeps them in frame order).
-  std::vector<int64_t> start(n_tr + 1, 0), members(P);
+namespace {
+
+// Members grouped by tracklet: tracklet t holds members[start[t] .. start[t+1])
+// in point order (a counting sort).
+void group_members(const int64_t* ids, int64_t P, int64_t n_tr, std::vector<int64_t>& start,
+                   std::vector<int64_t>& members) {
+  start.assign(n_tr + 1, 0);
+  members.resize(P);
   for (int64_t p = 0; p < P; ++p)
     if (ids[p] >= 0) ++start[ids[p] + 1];
   for (int64_t t = 0; t < n_tr; ++t) start[t + 1] += start[t];
-  {
-    std::vector<int64_t> fill(start.begin(), start.end() - 1);
-    for (int64_t p = 0; p < P; ++p)
-      if (ids[p] >= 0) members[fill[ids[p]]++] = p;
-  }
-  std::vector<int32_t> frame_of(P);
-  for (int64_t t = 0; t < T; ++t)
-    for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
+  std::vector<int64_t> fill(start.begin(), start.end() - 1);
+  for (int64_t p = 0; p < P; ++p)
+    if (ids[p] >= 0) members[fill[ids[p]]++] = p;
+}
 
-  // Scores (n_tr, L + 1), each tracklet's summed in double; the 1/q root is
-  // kept because tracklets are ordered across each other by these values.
-  std::vector<float> score(static_cast<size_t>(n_tr) * L1, 0.f);
+}  // namespace
+
+std::vector<double> tracklet_score_sums(const int64_t* ids, int64_t P, const float* conf, int64_t L1, double q,
+                                        int64_t n_tr) {
+  std::vector<int64_t> start, members;
+  group_members(ids, P, n_tr, start, members);
+  std::vector<double> sums(static_cast<size_t>(n_tr) * L1, 0.0);
 #pragma omp parallel for schedule(dynamic, 64)
   for (int64_t t = 0; t < n_tr; ++t) {
-    std::vector<double> acc(L1, 0.0);
+    double* acc = sums.data() + t * L1;
     for (int64_t i = start[t]; i < start[t + 1]; ++i) {
       const float* c = conf + members[i] * L1;
       if (q == 0.0) acc[std::max_element(c, c + L1) - c] += 1.0;
@@ -334,9 +356,24 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
       else if (q == 2.0) for (int64_t l = 0; l < L1; ++l) acc[l] += double(c[l]) * c[l];
       else for (int64_t l = 0; l < L1; ++l) acc[l] += std::pow(double(c[l]), q);
     }
-    for (int64_t l = 0; l < L1; ++l)
-      score[t * L1 + l] = float(q == 0.0 || q == 1.0 ? acc[l] : q == 2.0 ? std::sqrt(acc[l]) : std::pow(acc[l], 1.0 / q));
   }
+  return sums;
+}
+
+void labels_from_score_sums(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, const double* sums,
+                            int64_t n_tr, int64_t L1, double q, int32_t* point_labels,
+                            std::vector<int32_t>& labels_per_tracklet) {
+  const int64_t L = L1 - 1;  // real labels; column L is the dustbin
+  std::vector<int64_t> start, members;
+  group_members(ids, P, n_tr, start, members);
+  std::vector<int32_t> frame_of(P);
+  for (int64_t t = 0; t < T; ++t)
+    for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
+
+  // The 1/q root is kept because tracklets are ordered across each other by these values.
+  std::vector<float> score(static_cast<size_t>(n_tr) * L1);
+  for (int64_t i = 0; i < n_tr * L1; ++i)
+    score[i] = float(q == 0.0 || q == 1.0 ? sums[i] : q == 2.0 ? std::sqrt(sums[i]) : std::pow(sums[i], 1.0 / q));
   std::vector<float> best(n_tr);
   for (int64_t t = 0; t < n_tr; ++t)
     best[t] = L > 0 ? *std::max_element(&score[t * L1], &score[t * L1] + L) : 0.f;
@@ -367,6 +404,15 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
     labels_per_tracklet[t] = static_cast<int32_t>(chosen);
   }
   for (int64_t p = 0; p < P; ++p) point_labels[p] = ids[p] >= 0 ? labels_per_tracklet[ids[p]] : -1;
+}
+
+void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
+                     const float* conf, int64_t L1, double q, int32_t* point_labels,
+                     std::vector<int32_t>& labels_per_tracklet) {
+  int64_t n_tr = 0;
+  for (int64_t p = 0; p < P; ++p) n_tr = std::max(n_tr, ids[p] + 1);
+  const std::vector<double> sums = tracklet_score_sums(ids, P, conf, L1, q, n_tr);
+  labels_from_score_sums(ids, P, offsets, T, sums.data(), n_tr, L1, q, point_labels, labels_per_tracklet);
 }
 
 }  // namespace romo

@@ -25,16 +25,23 @@ struct TrackletGraph {
 // points (P, 3) flat over frames, offsets (T + 1,) with frame t holding points
 // [offsets[t], offsets[t+1]); rows with a NaN coordinate take no part.
 // features (P, d) or nullptr for positions only (then weight = w_pos).
+// Only points p >= first_row get rows (earlier ones are still found as neighbours).
 TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_t T,
-                             const float* features, int64_t d, const TrackletParams& params);
+                             const float* features, int64_t d, const TrackletParams& params,
+                             int64_t first_row = 0);
 
 // Greedy clustering: edges in ascending weight (ties by later point, then
 // earlier point); an edge merges its two tracklets when the union has at most
 // one point per frame and every pair of its points whose frames are within
 // the window is joined by an edge. Returns a tracklet id per point, numbered
-// in order of first point, -1 for NaN rows.
+// from first_new_id in order of first point, -1 for NaN rows.
+// Continuing a take: the first n_fixed points (whole leading frames) carry the
+// ids fixed_ids (-1: none) given them before; points sharing an id start as
+// one tracklet, which keeps that id, and two such tracklets never merge.
 std::vector<int64_t> cluster_tracklets(const TrackletGraph& graph, const float* points,
-                                       const int64_t* offsets, int64_t T, int64_t window);
+                                       const int64_t* offsets, int64_t T, int64_t window,
+                                       const int64_t* fixed_ids = nullptr, int64_t n_fixed = 0,
+                                       int64_t first_new_id = 0);
 
 // Per tracklet, score_l = (sum_m c_ml^q)^(1/q) over its members (q > 0), or
 // the number of members whose arg-max is l (q = 0). confidences (P, L + 1),
@@ -45,5 +52,16 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& graph, const float* 
 void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
                      const float* confidences, int64_t L1, double q, int32_t* point_labels,
                      std::vector<int32_t>& labels_per_tracklet);
+
+// The two halves of tracklet_labels, for takes labeled frame batch by frame batch.
+// Sums (n_tracklets, L + 1) of f(c) over each tracklet's members: c^q (q > 0) or
+// the one-hot arg-max (q = 0); ids in [0, n_tracklets) or -1.
+std::vector<double> tracklet_score_sums(const int64_t* ids, int64_t P, const float* confidences,
+                                        int64_t L1, double q, int64_t n_tracklets);
+// Labels from sums over whole tracklets (score = sum^(1/q), q > 0; the sum, q = 0),
+// conflicts resolved as in tracklet_labels.
+void labels_from_score_sums(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
+                            const double* sums, int64_t n_tracklets, int64_t L1, double q,
+                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet);
 
 }  // namespace romo

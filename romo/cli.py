@@ -149,7 +149,7 @@ def _bundle(args: argparse.Namespace) -> int:
 
     info = json.loads(args.info) if args.info else {}
     model = LabelingModel.from_checkpoints(info, aligner=args.aligner, segmenter=args.segmenter, body=args.body,
-                                           hand=args.hand, whole=args.whole)
+                                           hand=args.hand, hand_aligner=args.hand_aligner, whole=args.whole)
     model.save(args.output)
     print(f"{args.output}: {', '.join(n for n in model.NETS if getattr(model, n) is not None)}")
     return 0
@@ -237,8 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     lab.set_defaults(func=_label)
 
     bun = sub.add_parser("bundle", help="bundle `romo train` checkpoints into one labeling model file")
-    for net in ("aligner", "segmenter", "body", "hand"):
-        bun.add_argument(f"--{net}", help=f"the {net} checkpoint")
+    for net in ("aligner", "segmenter", "body", "hand", "hand_aligner"):
+        bun.add_argument(f"--{net.replace('_', '-')}", help=f"the {net} checkpoint")
     bun.add_argument("--whole", help="a `romo train labeler` checkpoint (single-network model instead of the staged nets)")
     bun.add_argument("--info", help="JSON object of metadata to store (commands, data split...)")
     bun.add_argument("-o", "--output", required=True)

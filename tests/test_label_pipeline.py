@@ -82,6 +82,60 @@ def test_staged_pipeline_with_oracle_nets_recovers_the_truth(batch_frames):
     assert (out.point_confidence > 0.5).all()
 
 
+class OracleHandAligner(torch.nn.Module):
+    """Answers the true hand rotation of a still take: the pipeline asks for the left
+    (mirrored) hand, then the right, in every batch."""
+
+    def __init__(self, R_left, R_right):
+        super().__init__()
+        self.R = [torch.from_numpy(R_left), torch.from_numpy(R_right)]
+        self.calls = 0
+
+    def forward(self, points, mask):
+        self.calls += 1
+        return self.R[(self.calls - 1) % 2].expand(len(points), 3, 3)
+
+
+def test_staged_pipeline_with_a_hand_aligner_recovers_the_truth():
+    # Hand frames from a (oracle) hand aligner about the segmented hand's own centre:
+    # the hand net's table holds the rest fingers about their centroid (no finger is
+    # occluded in the still take), so only right rotations, centres and mirroring label them.
+    import dataclasses
+
+    from romo.labeling.hands import MIRROR, fit_hand_frames
+
+    take = still_take(frames=20)
+    model = oracle_model(take)
+    rig = model.rig
+    first = take.points[take.offsets[0]:take.offsets[1]] - take.points[take.offsets[0]:take.offsets[1]].mean(0)
+    lab = take.labels[take.offsets[0]:take.offsets[1]]
+    R = {}
+    for side in ("left", "right"):
+        pts = first @ MIRROR.T if side == "left" else first
+        wrist = np.stack([pts[lab == m][0] for m in rig.wrist_index[side]])[None]
+        R[side] = fit_hand_frames(wrist, rig)[0][0]
+    configs = {"hand": {"hand_frame": "own"}}
+    model = dataclasses.replace(model, hand_aligner=OracleHandAligner(R["left"], R["right"]), configs=configs)
+    out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(batch_frames=8, use_features=False))
+    assert model.hand_aligner.calls == 2 * 3
+    np.testing.assert_array_equal(out.point_labels, take.labels)
+    # A wrong hand rotation (the left hand's for the right) loses the right fingers.
+    model = dataclasses.replace(model, hand_aligner=OracleHandAligner(R["left"], R["left"]))
+    out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(use_tracklets=False))
+    right = (take.labels >= 63)
+    assert (out.point_labels[right] != take.labels[right]).mean() > 0.5
+
+
+def test_a_hand_aligner_needs_a_hand_net_in_its_frames():
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
+    import dataclasses
+
+    with pytest.raises(ValueError, match="hand aligner"):
+        dataclasses.replace(model, hand_aligner=None)
+    with pytest.raises(ValueError, match="hand aligner"):
+        dataclasses.replace(model, configs={**model.configs, "hand": {**model.configs["hand"], "hand_frame": "wrist"}})
+
+
 def test_hand_labels_need_the_hand_frames():
     # The same oracle without the body net's wrist markers (all scored as ghosts): every
     # hand frame is missing, the turned clouds are only centred, and the fingers are not found.
@@ -98,7 +152,7 @@ def test_hand_labels_need_the_hand_frames():
 def test_untrained_models_keep_the_output_contract(staged, tmp_path):
     take = still_take(frames=30)
     raw = RawTake(take.points, take.offsets, take.rate)
-    model = LabelingModel.untrained(staged=staged, sizes={n: (16, 1) for n in LabelingModel.NETS})
+    model = LabelingModel.untrained(staged=staged, sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=staged)
     nets = [getattr(model, n) for n in ("body", "hand", "whole") if getattr(model, n) is not None]
     with torch.no_grad():
         for net in nets:

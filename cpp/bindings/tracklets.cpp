@@ -74,6 +74,39 @@ Features check_features(const OptArray& features, const Take& t) {
   return out;
 }
 
+// ids (P,) of tracklets (-1: none): returns the number of tracklets (max id + 1)
+// after checking that no tracklet holds two points of one frame.
+int64_t check_tracklet_ids(const py::array_t<int64_t, py::array::c_style>& ids, const int64_t* off, int64_t T,
+                           const char* name) {
+  const int64_t* id = ids.data();
+  const int64_t P = ids.shape(0);
+  int64_t n_tr = 0;
+  for (int64_t p = 0; p < P; ++p) {
+    if (id[p] < -1) fail(std::string(name) + ": expected -1 (no tracklet) or a tracklet id >= 0, got " + std::to_string(id[p]));
+    n_tr = std::max(n_tr, id[p] + 1);
+  }
+  std::vector<int64_t> seen_in_frame(n_tr, -1);
+  for (int64_t t = 0; t < T; ++t) {
+    if (off[t + 1] < off[t]) fail("offsets: expected non-decreasing values");
+    for (int64_t p = off[t]; p < std::min(off[t + 1], P); ++p) {
+      if (id[p] < 0) continue;
+      if (seen_in_frame[id[p]] == t)
+        fail(std::string(name) + ": tracklet " + std::to_string(id[p]) + " holds two points of frame " + std::to_string(t));
+      seen_in_frame[id[p]] = t;
+    }
+  }
+  return n_tr;
+}
+
+py::array_t<int64_t, py::array::c_style> check_offsets_for(const ArrayLike& offsets, py::ssize_t P) {
+  auto off = int64_array(offsets, "offsets");
+  check_shape(off, "offsets", {-1}, "(T + 1,)");
+  const int64_t T = off.shape(0) - 1;
+  if (T < 0 || off.data()[0] != 0 || off.data()[T] != P)
+    fail("offsets: expected (T + 1,) with offsets[0] = 0 and offsets[-1] = P = " + std::to_string(P));
+  return off;
+}
+
 }  // namespace
 
 void bind_tracklets(py::module_& m) {
@@ -121,22 +154,38 @@ Returns:
   m.def(
       "build_tracklets",
       [](const ArrayLike& points, const ArrayLike& offsets, const OptArray& features, int64_t window,
-         double th_pos, double th_fet, double lam) -> py::array {
+         double th_pos, double th_fet, double lam, const OptArray& fixed_ids_in, int64_t first_new_id) -> py::array {
         const Take t = check_take(points, offsets);
         const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
         const Features f = check_features(features, t);
+        py::array_t<int64_t, py::array::c_style> fixed;
+        int64_t n_fixed = 0;
+        if (fixed_ids_in.has_value()) {
+          fixed = int64_array(*fixed_ids_in, "fixed_ids");
+          check_shape(fixed, "fixed_ids", {-1}, "(n_fixed,)");
+          n_fixed = fixed.shape(0);
+          const int64_t* o = t.offsets.data();
+          if (!std::binary_search(o, o + t.T + 1, n_fixed))
+            fail("fixed_ids: expected ids for whole leading frames (n_fixed one of offsets), got " + std::to_string(n_fixed) + " ids");
+          const int64_t n_tr = check_tracklet_ids(fixed, o, t.T, "fixed_ids");
+          if (n_tr > first_new_id)
+            fail("first_new_id: expected more than every fixed id (" + std::to_string(n_tr - 1) + "), got " + std::to_string(first_new_id));
+        }
+        if (first_new_id < 0) fail("first_new_id: expected >= 0, got " + std::to_string(first_new_id));
         std::vector<int64_t> ids;
         {
           py::gil_scoped_release release;
-          const TrackletGraph g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm);
-          ids = cluster_tracklets(g, t.points.data(), t.offsets.data(), t.T, prm.window);
+          const TrackletGraph g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm, n_fixed);
+          ids = cluster_tracklets(g, t.points.data(), t.offsets.data(), t.T, prm.window, n_fixed ? fixed.data() : nullptr,
+                                  n_fixed, first_new_id);
         }
         auto out = empty<int64_t>({t.P});
         std::copy(ids.begin(), ids.end(), out.mutable_data());
         return out;
       },
       py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
-      py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1,
+      py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1, py::arg("fixed_ids") = py::none(),
+      py::arg("first_new_id") = 0,
       R"doc(Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
 
 Edges as in tracklet_edges are taken in ascending weight (ties: by later,
@@ -144,11 +193,19 @@ then earlier point); an edge merges its two tracklets when the union holds at
 most one point per frame and every pair of its points whose frames lie within
 the window is itself an edge (pairs farther apart have no edge to check).
 
-Args: as tracklet_edges.
+A take can be clustered batch by batch: pass the last `window` frames of the
+previous batch first, with the ids they got as fixed_ids. Those points get no
+new edges among themselves; points sharing a fixed id start as one tracklet
+that keeps the id, and two such tracklets never merge.
+
+Args: as tracklet_edges, and
+    fixed_ids: (n_fixed,) int ids (-1: none) of the first n_fixed points, whole
+        leading frames (n_fixed is one of offsets), or None.
+    first_new_id: the first id given to a new tracklet (above every fixed id).
 
 Returns:
-    (P,) int64 tracklet id per point, numbered 0.. in order of first point;
-    -1 for NaN rows.)doc");
+    (P,) int64 tracklet id per point: fixed ids for the tracklets carried on,
+    new ones numbered from first_new_id in order of first point; -1 for NaN rows.)doc");
   m.def(
       "tracklet_labels",
       [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& conf_in, double q) -> Pair {
@@ -160,11 +217,8 @@ Returns:
         const py::ssize_t L1 = conf.shape(1);
         if (L1 < 1) fail("confidences: expected L + 1 >= 1 columns (the last is the dustbin)");
         if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
-        const auto off = int64_array(offsets, "offsets");
-        check_shape(off, "offsets", {-1}, "(T + 1,)");
+        const auto off = check_offsets_for(offsets, P);
         const int64_t T = off.shape(0) - 1;
-        if (T < 0 || off.data()[0] != 0 || off.data()[T] != P)
-          fail("offsets: expected (T + 1,) with offsets[0] = 0 and offsets[-1] = P = " + std::to_string(P));
         const float* c = conf.data();
         const int64_t* id = ids.data();
         // Reductions that vectorise: NaN or inf anywhere makes `poison` NaN.
@@ -175,22 +229,7 @@ Returns:
           lowest = std::min(lowest, c[i]);
         }
         if (!(poison == 0.f) || lowest < 0.f) fail("confidences: expected finite values >= 0 (probabilities)");
-        int64_t n_tr = 0;
-        for (py::ssize_t p = 0; p < P; ++p) {
-          if (id[p] < -1) fail("ids: expected -1 (no tracklet) or a tracklet id >= 0, got " + std::to_string(id[p]));
-          n_tr = std::max(n_tr, id[p] + 1);
-        }
-        // A tracklet holds at most one point per frame (as build_tracklets makes them).
-        std::vector<int64_t> seen_in_frame(n_tr, -1);
-        for (int64_t t = 0; t < T; ++t) {
-          if (off.data()[t + 1] < off.data()[t]) fail("offsets: expected non-decreasing values");
-          for (int64_t p = off.data()[t]; p < off.data()[t + 1]; ++p) {
-            if (id[p] < 0) continue;
-            if (seen_in_frame[id[p]] == t)
-              fail("ids: tracklet " + std::to_string(id[p]) + " holds two points of frame " + std::to_string(t));
-            seen_in_frame[id[p]] = t;
-          }
-        }
+        check_tracklet_ids(ids, off.data(), T, "ids");  // at most one point per frame, as build_tracklets makes them
         auto point_labels = empty<int32_t>({P});
         std::vector<int32_t> per_tracklet;
         int32_t* out = point_labels.mutable_data();
@@ -222,6 +261,90 @@ Args:
 
 Returns:
     (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts.)doc");
+  m.def(
+      "tracklet_score_sums",
+      [](const ArrayLike& ids_in, const ArrayLike& conf_in, double q, int64_t n_tracklets) -> py::array {
+        const auto ids = int64_array(ids_in, "ids");
+        check_shape(ids, "ids", {-1}, "(P,)");
+        const py::ssize_t P = ids.shape(0);
+        check_shape(conf_in, "confidences", {P, -1}, "(P, L + 1) with P matching ids");
+        const auto conf = as_float32(conf_in, "confidences");
+        const py::ssize_t L1 = conf.shape(1);
+        if (L1 < 1) fail("confidences: expected L + 1 >= 1 columns (the last is the dustbin)");
+        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+        if (n_tracklets < 0) fail("n_tracklets: expected >= 0, got " + std::to_string(n_tracklets));
+        for (py::ssize_t p = 0; p < P; ++p)
+          if (ids.data()[p] < -1 || ids.data()[p] >= n_tracklets)
+            fail("ids: expected -1 or an id in [0, n_tracklets = " + std::to_string(n_tracklets) + "), got " + std::to_string(ids.data()[p]));
+        const float* c = conf.data();
+        for (py::ssize_t i = 0; i < P * L1; ++i)
+          if (!(c[i] >= 0.f) || !std::isfinite(c[i])) fail("confidences: expected finite values >= 0 (probabilities)");
+        std::vector<double> sums;
+        {
+          py::gil_scoped_release release;
+          sums = tracklet_score_sums(ids.data(), P, c, L1, q, n_tracklets);
+        }
+        auto out = empty<double>({static_cast<py::ssize_t>(n_tracklets), L1});
+        std::copy(sums.begin(), sums.end(), out.mutable_data());
+        return out;
+      },
+      py::arg("ids"), py::arg("confidences"), py::arg("q") = 1.0, py::arg("n_tracklets") = 0,
+      R"doc(The per-tracklet sums that tracklet_labels pools (RoMo Sec. 3.2, Eq. 3), before the 1/q root.
+
+sums[t, l] = sum over the points p of tracklet t of c_pl^q (q > 0), or of
+[l is p's arg-max] (q = 0). Sums over batches of a take add up, so a take
+can be pooled batch by batch (labels_from_score_sums then labels it).
+
+Args:
+    ids: (P,) int tracklet id per point in [0, n_tracklets), -1 for none.
+    confidences: (P, L + 1) float probabilities, last column the dustbin.
+    q: the norm's order, q >= 0; n_tracklets: rows of the result.
+
+Returns:
+    (n_tracklets, L + 1) float64 sums.)doc");
+  m.def(
+      "labels_from_score_sums",
+      [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& sums_in, double q) -> Pair {
+        const auto ids = int64_array(ids_in, "ids");
+        check_shape(ids, "ids", {-1}, "(P,)");
+        const py::ssize_t P = ids.shape(0);
+        const auto off = check_offsets_for(offsets, P);
+        const int64_t T = off.shape(0) - 1;
+        const int64_t n_needed = check_tracklet_ids(ids, off.data(), T, "ids");
+        check_shape(sums_in, "sums", {-1, -1}, "(n_tracklets, L + 1)");
+        if (precision_of(sums_in, "sums") != Precision::f64) fail("sums: expected float64 (from tracklet_score_sums)");
+        const auto sums = contiguous<double>(sums_in);
+        const int64_t n_tr = sums.shape(0), L1 = sums.shape(1);
+        if (L1 < 1) fail("sums: expected L + 1 >= 1 columns (the last is the dustbin)");
+        if (n_tr < n_needed)
+          fail("sums: expected a row per tracklet id (at least " + std::to_string(n_needed) + "), got " + std::to_string(n_tr));
+        for (int64_t i = 0; i < n_tr * L1; ++i)
+          if (!(sums.data()[i] >= 0) || !std::isfinite(sums.data()[i])) fail("sums: expected finite values >= 0");
+        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+        auto point_labels = empty<int32_t>({P});
+        std::vector<int32_t> per_tracklet;
+        {
+          py::gil_scoped_release release;
+          labels_from_score_sums(ids.data(), P, off.data(), T, sums.data(), n_tr, L1, q, point_labels.mutable_data(),
+                                 per_tracklet);
+        }
+        auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
+        std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
+        return Pair(point_labels, tl);
+      },
+      py::arg("ids"), py::arg("offsets"), py::arg("sums"), py::arg("q") = 1.0,
+      R"doc(tracklet_labels from summed scores (tracklet_score_sums, added over a take's batches).
+
+score = sums^(1/q) (q > 0) or sums (q = 0); conflicts are resolved as in
+tracklet_labels, so tracklet_labels(ids, offsets, c, q) equals
+labels_from_score_sums(ids, offsets, tracklet_score_sums(ids, c, q, n), q).
+
+Args:
+    ids: (P,) int tracklet id per point (-1: none); offsets: (T + 1,) frame offsets.
+    sums: (n_tracklets, L + 1) float64, a row per id; q: the norm's order used for the sums.
+
+Returns:
+    (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.)doc");
 }
 
 }  // namespace romo::bind

@@ -22,7 +22,8 @@ from romo.labeling.hands import HandRig
 DEFAULT_MODEL = pathlib.Path(__file__).resolve().parent.parent / "models" / "labeler_default.pt"
 _FORMAT = "romo.labeling_model"
 # (width, depth) of each network of the default model.
-DEFAULT_SIZES = {"aligner": (48, 1), "segmenter": (48, 1), "body": (64, 2), "hand": (48, 2), "whole": (64, 2)}
+DEFAULT_SIZES = {"aligner": (48, 1), "segmenter": (48, 1), "body": (64, 2), "hand": (48, 2), "hand_aligner": (48, 2),
+                 "whole": (64, 2)}
 
 
 def _read(path):
@@ -58,8 +59,9 @@ class LabelingModel:
     """The networks of one labeler (torch modules, eval mode) and what they label.
 
     Staged (RoMo): aligner, segmenter, body (53 labels) and hand (10 labels, both hands)
-    are set and `whole` is None. Single network: `whole` (73 labels) is set, with an
-    optional aligner. configs: {name: training configuration dict}; info: free text
+    are set and `whole` is None; hand_aligner (the hand frames' rotation) is set when the
+    hand net was trained in self-centred hand frames (hand_frame "own"). Single network:
+    `whole` (73 labels) is set, with an optional aligner. configs: {name: training configuration dict}; info: free text
     metadata (commands, split, timings) carried into the saved file.
     """
 
@@ -69,17 +71,26 @@ class LabelingModel:
     body: object = None
     hand: object = None
     whole: object = None
+    hand_aligner: object = None
     configs: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
 
-    NETS = ("aligner", "segmenter", "body", "hand", "whole")
+    NETS = ("aligner", "segmenter", "body", "hand", "hand_aligner", "whole")
 
     def __post_init__(self):
         staged = [self.segmenter, self.body, self.hand]
         if self.whole is None and any(n is None for n in staged):
             raise ValueError("LabelingModel: needs segmenter, body and hand nets, or one whole-cloud net")
-        if self.whole is not None and any(n is not None for n in staged):
+        if self.whole is not None and any(n is not None for n in staged + [self.hand_aligner]):
             raise ValueError("LabelingModel: give either the staged nets or one whole-cloud net, not both")
+        if self.whole is None and (self.hand_frame == "own") != (self.hand_aligner is not None):
+            raise ValueError("LabelingModel: a hand net trained with hand_frame 'own' needs a hand aligner, and a "
+                             f"hand aligner needs such a hand net (this one: hand_frame {self.hand_frame!r})")
+
+    @property
+    def hand_frame(self) -> str:
+        """The frame the hand net was trained in: "wrist", "own" or "body" (LabelerTrainConfig.hand_frame)."""
+        return self.configs.get("hand", {}).get("hand_frame", "wrist")
 
     @property
     def staged(self) -> bool:
@@ -112,27 +123,31 @@ class LabelingModel:
         os.replace(tmp, path)
 
     @classmethod
-    def untrained(cls, staged: bool = True, aligner: bool = True, sizes: dict | None = None, seed: int = 0) -> LabelingModel:
+    def untrained(cls, staged: bool = True, aligner: bool = True, sizes: dict | None = None, seed: int = 0,
+                  hand_aligner: bool = False) -> LabelingModel:
         """A model of freshly initialised networks (for tests and speed measurements).
-        sizes: {net name: (width, depth)}, defaults as `romo train` would make them."""
+        sizes: {net name: (width, depth)}, defaults as `romo train` would make them.
+        hand_aligner: staged with a hand aligner (and a hand net in self-centred hand frames)."""
         import torch
 
         from romo.train.loop import LabelerTrainConfig, build_model
 
         torch.manual_seed(seed)
-        wanted = ["aligner"] * aligner + (["segmenter", "body", "hand"] if staged else ["whole"])
+        wanted = ["aligner"] * aligner + (["segmenter", "body", "hand"] + ["hand_aligner"] * hand_aligner if staged else ["whole"])
         sizes = {**DEFAULT_SIZES, **(sizes or {})}
         nets, configs = {}, {}
         for name in wanted:
             width, depth = sizes[name]
-            cfg = LabelerTrainConfig(task="labeler" if name == "whole" else name, width=width, depth=depth)
+            own = {"hand_frame": "own"} if name == "hand" and hand_aligner else {}
+            cfg = LabelerTrainConfig(task="labeler" if name == "whole" else name, width=width, depth=depth, **own)
             nets[name] = build_model(cfg).eval()
             configs[name] = dataclasses.asdict(cfg)
         return cls(default_template().layout.names, configs=configs, **nets)
 
     @classmethod
     def from_checkpoints(cls, info: dict | None = None, **paths) -> LabelingModel:
-        """Bundles `romo train` checkpoints: aligner=..., segmenter=..., body=..., hand=... or whole=..."""
+        """Bundles `romo train` checkpoints: aligner=..., segmenter=..., body=..., hand=... (and
+        hand_aligner=... for a hand net trained with hand_frame "own") or whole=..."""
         nets, configs = {}, {}
         for name, path in paths.items():
             if path is None:

@@ -4,8 +4,10 @@
    it into the body's root frame;
 2. the segmenter gives each point P(body), P(left hand), P(right hand), P(ghost);
 3. the body net labels the body and ghost points (53 labels + dustbin, Sinkhorn in C++);
-4. the body net's wrist and hand-back markers fix each hand's frame (hands.py); the hand
-   net labels each hand's points in it (10 labels + dustbin; the left hand mirrored);
+4. each hand's frame comes from the hand aligner (the points around the hand, centred on
+   the segmenter's P(hand)-weighted mean) or, in models without one, from the body net's
+   wrist and hand-back markers (hands.py); the hand net labels each hand's points in it
+   (10 labels + dustbin; the left hand mirrored);
 5. tracklets over the whole take from positions and features (C++), L-q pooled labels
    with per-frame conflicts resolved (C++), labeled markers out.
 
@@ -95,6 +97,37 @@ def _hand_frames(body_rows: np.ndarray, body_frame: np.ndarray, body_pts: np.nda
     return fill_missing_frames(*fit_hand_frames(wrist, rig, max_rms=max_rms))
 
 
+HAND_RADIUS = 0.17  # metres around a hand's centre that its aligner sees (hand_align_batch's radius)
+
+
+def _hand_centres(src: np.ndarray, mask: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each frame's hand centre (B, 3): the mean of its points weighted by the segmenter's
+    P(this hand) (B, n), and whether the frame has any weight (B,)."""
+    w = np.where(mask, weight, 0.0)
+    total = w.sum(1)
+    centre = (w[..., None] * src).sum(1) / np.maximum(total, 1e-12)[:, None]
+    return centre.astype(np.float32), total > 0
+
+
+def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.ndarray, has: np.ndarray) -> np.ndarray:
+    """The hand aligner's rotation per frame (B, 3, 3) from every valid point within
+    HAND_RADIUS of the hand centre (B, 3) (identity where `has` is False); src: centred
+    frames (B, n, 3), mirrored for a left hand."""
+    import torch
+
+    from romo.nets.align import rotation
+
+    local = src - centre[:, None]
+    keep = mask & has[:, None] & (np.linalg.norm(local, axis=-1) < HAND_RADIUS)
+    R = np.broadcast_to(np.eye(3, dtype=np.float32), (len(src), 3, 3)).copy()
+    rows = keep.any(1)
+    if rows.any():
+        hp, hm = repack(local[rows].astype(np.float32), keep[rows])
+        with torch.no_grad():
+            R[rows] = rotation(model.hand_aligner(torch.from_numpy(hp), torch.from_numpy(hm))).numpy()
+    return R
+
+
 def _aligned(model, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Centred frames (B, n, 3) turned by the inverse of the aligner's rotation (projected
     onto SO(3)); unchanged when the model has no aligner."""
@@ -177,18 +210,27 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     raw_flat = pts[mask]
 
     hand_in, hand_mask, hand_slot, hand_weight = [], [], [], []
-    in_body_frame = model.configs.get("hand", {}).get("hand_frame", "wrist") == "body"
+    hand_frame = model.hand_frame
     for side in ("left", "right"):
-        if in_body_frame:  # the hand net was trained on aligned clouds centred on themselves
-            R, t = np.broadcast_to(np.eye(3, dtype=np.float32), (B, 3, 3)), np.full((B, 3), np.nan, np.float32)
-            base = aligned
-        else:
-            R, t, _ = _hand_frames(rows, frame[idx], raw_flat[idx], B, rig, side, config.hand_min_confidence, config.hand_max_rms)
-            base = pts
         keep = mask & (weight[side] > tau)
-        src = base @ MIRROR.T if side == "left" else base
-        hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
-        hand_in.append(to_hand_frame(hp, hm, R, t, rig))
+        if hand_frame == "own":  # the hand aligner's rotation, about the hand's own centre
+            src = pts @ MIRROR.T if side == "left" else pts
+            centre, has = _hand_centres(src, keep, weight[side])
+            R = _aligned_hand_frames(model, src, mask, centre, has)
+            src = np.einsum("bji,bnj->bni", R, src - centre[:, None]).astype(np.float32)
+            hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
+            hand_in.append(np.where(hm[..., None], hp, 0))
+        else:
+            if hand_frame == "body":  # the hand net was trained on aligned clouds centred on themselves
+                R, t = np.broadcast_to(np.eye(3, dtype=np.float32), (B, 3, 3)), np.full((B, 3), np.nan, np.float32)
+                base = aligned
+            else:
+                R, t, _ = _hand_frames(rows, frame[idx], raw_flat[idx], B, rig, side, config.hand_min_confidence,
+                                       config.hand_max_rms)
+                base = pts
+            src = base @ MIRROR.T if side == "left" else base
+            hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
+            hand_in.append(to_hand_frame(hp, hm, R, t, rig))
         hand_mask.append(hm)
         hand_slot.append(hs)
         hand_weight.append(hw)

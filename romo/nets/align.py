@@ -36,24 +36,30 @@ class AlignmentNet(nn.Module):
 
     Rotation-equivariant by construction. The network sees only rotation-invariant
     descriptors (invariant_descriptors) and predicts, per point, its coordinates along
-    the body's back (y) and up (z) axes (the root frame; invariant quantities) and a
-    weight. M's back and up columns r are then the weighted least-squares solutions of
-    r . x_i = predicted coordinate over the points x_i, normalised; its left (x) column
-    is their cross product y x z (invariants cannot tell a body from its mirror image,
-    so the left coordinate is not predicted). M(R x) = R M(x) for any rotation R.
+    two axes of the target frame (`axes`; invariant quantities) and a weight. Those two
+    columns r of M are the weighted least-squares solutions of r . x_i = predicted
+    coordinate over the points x_i, normalised; the third is their cross product in
+    right-handed order (invariants cannot tell a cloud from its mirror image, so the
+    third coordinate is not predicted). M(R x) = R M(x) for any rotation R.
+    The two axes must be ones along which the cloud spreads: a coordinate near 0 for
+    every point leaves its column undetermined. Body: back (y) and up (z), so left =
+    y x z; hand: along the hand (x) and across it (y), so the palm normal = x x y.
     Training: RoMo Eq. 1 on M (alignment_loss) plus the per-point coordinates
     (canonical_loss), a dense signal that trains much faster than M alone; `rotation`
     projects M onto SO(3) before use.
     """
 
-    def __init__(self, width: int = 64, depth: int = 2, k: int = 16, n_neighbours: int = 8):
+    def __init__(self, width: int = 64, depth: int = 2, k: int = 16, n_neighbours: int = 8, axes: tuple = (1, 2)):
         super().__init__()
+        if tuple(axes) not in ((1, 2), (0, 1), (0, 2)):
+            raise ValueError(f"AlignmentNet: axes must be (1, 2), (0, 1) or (0, 2), got {axes}")
+        self.axes = tuple(axes)
         self.n_neighbours = n_neighbours
         self.encoder = PointEncoder(1 + n_neighbours + len(QUANTILES), width, depth, k)
         self.head = nn.Sequential(nn.Linear(width, width), nn.GELU(), nn.Linear(width, 3))
 
     def predict(self, points: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(M (B, 3, 3), canonical (B, n, 2): each point's predicted back and up coordinates, metres)."""
+        """(M (B, 3, 3), canonical (B, n, 2): each point's predicted coordinates along `axes`, metres)."""
         h = self.encoder(invariant_descriptors(points, mask, self.n_neighbours), mask, positions=points)
         out = self.head(h)
         canonical = out[..., :2]
@@ -61,20 +67,26 @@ class AlignmentNet(nn.Module):
         eye = torch.eye(3, dtype=points.dtype, device=points.device)
         A = torch.einsum("bn,bni,bnj->bij", w, points, points) + 1e-4 * eye
         rhs = torch.einsum("bn,bni,bnc->bic", w, points, canonical)  # (B, 3, 2)
-        back, up = nn.functional.normalize(torch.linalg.solve(A, rhs), dim=1, eps=1e-6).unbind(2)
-        return torch.stack([torch.linalg.cross(back, up), back, up], -1), canonical
+        a, b = nn.functional.normalize(torch.linalg.solve(A, rhs), dim=1, eps=1e-6).unbind(2)
+        if self.axes == (1, 2):
+            columns = [torch.linalg.cross(a, b), a, b]
+        elif self.axes == (0, 1):
+            columns = [a, b, torch.linalg.cross(a, b)]
+        else:  # (0, 2): y = z x x
+            columns = [a, torch.linalg.cross(b, a), b]
+        return torch.stack(columns, -1), canonical
 
     def forward(self, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         return self.predict(points, mask)[0]
 
 
 def canonical_loss(canonical: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, R_true: torch.Tensor,
-                   radius: float = 1.5) -> torch.Tensor:
-    """Mean squared error (m^2) of the predicted back / up coordinates (B, n, 2) against the
-    points' true root-frame coordinates R^T x, over valid points within `radius` metres of
+                   radius: float = 1.5, axes: tuple = (1, 2)) -> torch.Tensor:
+    """Mean squared error (m^2) of the predicted coordinates (B, n, 2) along `axes` against the
+    points' true target-frame coordinates R^T x, over valid points within `radius` metres of
     the centre (ghosts far from the body have no coordinates a body could predict; the
     least-squares weights learn to ignore them through Eq. 1)."""
-    target = torch.einsum("bji,bnj->bni", R_true, points)[..., 1:]
+    target = torch.einsum("bji,bnj->bni", R_true, points)[..., list(axes)]
     near = mask & (points.norm(dim=-1) < radius)
     return (canonical - target).pow(2).sum(-1)[near].mean() if near.any() else canonical.sum() * 0
 

@@ -211,8 +211,8 @@ def build_model(cfg: LabelerTrainConfig):
     from romo.nets.align import AlignmentNet
     from romo.nets.segment import SegmentationNet
 
-    if cfg.task in ROTATION_TASKS:
-        return AlignmentNet(cfg.width, cfg.depth, cfg.k)
+    if cfg.task in ROTATION_TASKS:  # a hand is flat: its frame follows its length and width (x, y)
+        return AlignmentNet(cfg.width, cfg.depth, cfg.k, axes=(0, 1) if cfg.task == "hand_aligner" else (1, 2))
     if cfg.task == "segmenter":
         return SegmentationNet(cfg.width, cfg.depth, cfg.k)
     return LabelerNet(N_LABELS[cfg.task], cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
@@ -225,7 +225,7 @@ def _loss(model, batch, cfg: LabelerTrainConfig) -> torch.Tensor:
     pts, mask, target = batch
     if cfg.task in ROTATION_TASKS:
         M, canonical = model.predict(pts, mask)
-        return alignment_loss(M, target) + cfg.canonical_weight * canonical_loss(canonical, pts, mask, target)
+        return alignment_loss(M, target) + cfg.canonical_weight * canonical_loss(canonical, pts, mask, target, axes=model.axes)
     if cfg.task == "segmenter":
         return segmentation_loss(model(pts, mask), target, mask)
     _, log_p = model(pts, mask)
