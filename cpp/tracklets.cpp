@@ -360,50 +360,85 @@ std::vector<double> tracklet_score_sums(const int64_t* ids, int64_t P, const flo
   return sums;
 }
 
-void labels_from_score_sums(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, const double* sums,
-                            int64_t n_tr, int64_t L1, double q, int32_t* point_labels,
-                            std::vector<int32_t>& labels_per_tracklet) {
-  const int64_t L = L1 - 1;  // real labels; column L is the dustbin
+void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, int64_t n_tr,
+                            const int64_t* cand_ptr, const int32_t* cand_label, const float* cand_score, int64_t L,
+                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet) {
   std::vector<int64_t> start, members;
   group_members(ids, P, n_tr, start, members);
   std::vector<int32_t> frame_of(P);
   for (int64_t t = 0; t < T; ++t)
     for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
-
-  // The 1/q root is kept because tracklets are ordered across each other by these values.
-  std::vector<float> score(static_cast<size_t>(n_tr) * L1);
-  for (int64_t i = 0; i < n_tr * L1; ++i)
-    score[i] = float(q == 0.0 || q == 1.0 ? sums[i] : q == 2.0 ? std::sqrt(sums[i]) : std::pow(sums[i], 1.0 / q));
-  std::vector<float> best(n_tr);
+  // A tracklet's rank is its best candidate's score; one without candidates takes
+  // nothing, so where it is visited does not matter.
+  std::vector<float> best(n_tr, -1.f);
   for (int64_t t = 0; t < n_tr; ++t)
-    best[t] = L > 0 ? *std::max_element(&score[t * L1], &score[t * L1] + L) : 0.f;
+    for (int64_t c = cand_ptr[t]; c < cand_ptr[t + 1]; ++c) best[t] = std::max(best[t], cand_score[c]);
   std::vector<int64_t> visit(n_tr);
   std::iota(visit.begin(), visit.end(), int64_t(0));
   std::stable_sort(visit.begin(), visit.end(), [&](int64_t a, int64_t b) { return best[a] > best[b]; });
 
   // The labels taken in each frame, as bitsets: the labels still free for a
   // tracklet are the complement of the union over its frames, so each
-  // tracklet costs O(length * L / 64 + L) whatever the conflicts.
+  // tracklet costs O(length * L / 64 + candidates) whatever the conflicts.
   const int64_t wpf = (L + 63) / 64;
   std::vector<uint64_t> taken(static_cast<size_t>(T) * wpf, 0), busy(wpf);
   labels_per_tracklet.assign(n_tr, -1);
   for (const int64_t t : visit) {
+    if (cand_ptr[t] == cand_ptr[t + 1]) continue;  // a ghost
     std::fill(busy.begin(), busy.end(), 0);
     for (int64_t i = start[t]; i < start[t + 1]; ++i) {
       const uint64_t* row = &taken[size_t(frame_of[members[i]]) * wpf];
       for (int64_t w = 0; w < wpf; ++w) busy[w] |= row[w];
     }
-    // The best free label that scores above the dustbin and above 0 (ties: lower label).
-    const float* s = &score[t * L1];
+    // The best free candidate (ties: lower label).
     int64_t chosen = -1;
-    for (int64_t c = 0; c < L; ++c)
-      if (!((busy[c >> 6] >> (c & 63)) & 1) && s[c] > s[L] && s[c] > 0.f && (chosen < 0 || s[c] > s[chosen])) chosen = c;
-    if (chosen < 0) continue;  // a ghost
+    float chosen_score = 0.f;
+    for (int64_t k = cand_ptr[t]; k < cand_ptr[t + 1]; ++k) {
+      const int64_t c = cand_label[k];
+      if ((busy[c >> 6] >> (c & 63)) & 1) continue;
+      if (chosen < 0 || cand_score[k] > chosen_score || (cand_score[k] == chosen_score && c < chosen)) {
+        chosen = c;
+        chosen_score = cand_score[k];
+      }
+    }
+    if (chosen < 0) continue;  // every candidate taken: a ghost
     for (int64_t i = start[t]; i < start[t + 1]; ++i)
       taken[size_t(frame_of[members[i]]) * wpf + (chosen >> 6)] |= uint64_t(1) << (chosen & 63);
     labels_per_tracklet[t] = static_cast<int32_t>(chosen);
   }
   for (int64_t p = 0; p < P; ++p) point_labels[p] = ids[p] >= 0 ? labels_per_tracklet[ids[p]] : -1;
+}
+
+void label_candidates(const double* sums, int64_t n_tr, int64_t L1, double q, std::vector<int64_t>& cand_ptr,
+                      std::vector<int32_t>& cand_label, std::vector<float>& cand_score, int64_t max_candidates) {
+  const int64_t L = L1 - 1;
+  cand_ptr.assign(n_tr + 1, 0);
+  cand_label.clear();
+  cand_score.clear();
+  std::vector<float> s(L1);
+  std::vector<int32_t> row;
+  for (int64_t t = 0; t < n_tr; ++t) {
+    // The 1/q root is kept because tracklets are ordered across each other by these values.
+    for (int64_t l = 0; l < L1; ++l) {
+      const double x = sums[t * L1 + l];
+      s[l] = float(q == 0.0 || q == 1.0 ? x : q == 2.0 ? std::sqrt(x) : std::pow(x, 1.0 / q));
+    }
+    row.clear();
+    for (int64_t l = 0; l < L; ++l)
+      if (s[l] > s[L] && s[l] > 0.f) row.push_back(static_cast<int32_t>(l));
+    if (max_candidates > 0 && static_cast<int64_t>(row.size()) > max_candidates) {
+      // The best ones (ties: lower label), back in label order.
+      std::nth_element(row.begin(), row.begin() + max_candidates, row.end(),
+                       [&](int32_t a, int32_t b) { return s[a] > s[b] || (s[a] == s[b] && a < b); });
+      row.resize(max_candidates);
+      std::sort(row.begin(), row.end());
+    }
+    for (const int32_t l : row) {
+      cand_label.push_back(l);
+      cand_score.push_back(s[l]);
+    }
+    cand_ptr[t + 1] = static_cast<int64_t>(cand_label.size());
+  }
 }
 
 void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
@@ -412,7 +447,12 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
   int64_t n_tr = 0;
   for (int64_t p = 0; p < P; ++p) n_tr = std::max(n_tr, ids[p] + 1);
   const std::vector<double> sums = tracklet_score_sums(ids, P, conf, L1, q, n_tr);
-  labels_from_score_sums(ids, P, offsets, T, sums.data(), n_tr, L1, q, point_labels, labels_per_tracklet);
+  std::vector<int64_t> cand_ptr;
+  std::vector<int32_t> cand_label;
+  std::vector<float> cand_score;
+  label_candidates(sums.data(), n_tr, L1, q, cand_ptr, cand_label, cand_score, 0);
+  labels_from_candidates(ids, P, offsets, T, n_tr, cand_ptr.data(), cand_label.data(), cand_score.data(), L1 - 1,
+                         point_labels, labels_per_tracklet);
 }
 
 }  // namespace romo

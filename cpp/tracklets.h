@@ -53,15 +53,20 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
                      const float* confidences, int64_t L1, double q, int32_t* point_labels,
                      std::vector<int32_t>& labels_per_tracklet);
 
-// The two halves of tracklet_labels, for takes labeled frame batch by frame batch.
+// The parts of tracklet_labels, for takes labeled frame batch by frame batch.
 // Sums (n_tracklets, L + 1) of f(c) over each tracklet's members: c^q (q > 0) or
 // the one-hot arg-max (q = 0); ids in [0, n_tracklets) or -1.
 std::vector<double> tracklet_score_sums(const int64_t* ids, int64_t P, const float* confidences,
                                         int64_t L1, double q, int64_t n_tracklets);
-// Labels from sums over whole tracklets (score = sum^(1/q), q > 0; the sum, q = 0),
-// conflicts resolved as in tracklet_labels.
-void labels_from_score_sums(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
-                            const double* sums, int64_t n_tracklets, int64_t L1, double q,
+// A tracklet's candidates: the real labels whose score (sum^(1/q); the sum for q = 0)
+// is above its dustbin score and above 0, the only labels it can take. Compressed
+// rows: tracklet t has cand_label / cand_score [cand_ptr[t], cand_ptr[t+1]), in
+// label order; max_candidates > 0 keeps only that many of the best.
+void label_candidates(const double* sums, int64_t n_tracklets, int64_t L1, double q, std::vector<int64_t>& cand_ptr,
+                      std::vector<int32_t>& cand_label, std::vector<float>& cand_score, int64_t max_candidates = 0);
+// Conflicts resolved over the take as in tracklet_labels, from the candidates.
+void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, int64_t n_tracklets,
+                            const int64_t* cand_ptr, const int32_t* cand_label, const float* cand_score, int64_t L,
                             int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet);
 
 }  // namespace romo

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['build_tracklets', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'twist_rotation', 'twist_swing']
-def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1) -> numpy.ndarray:
+__all__: list[str] = ['build_tracklets', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'label_candidates', 'labels_from_candidates', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'tracklet_score_sums', 'twist_rotation', 'twist_swing']
+def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, fixed_ids: numpy.typing.ArrayLike | None = None, first_new_id: typing.SupportsInt | typing.SupportsIndex = 0) -> numpy.ndarray:
     """
     Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
     
@@ -15,11 +15,19 @@ def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayL
     most one point per frame and every pair of its points whose frames lie within
     the window is itself an edge (pairs farther apart have no edge to check).
     
-    Args: as tracklet_edges.
+    A take can be clustered batch by batch: pass the last `window` frames of the
+    previous batch first, with the ids they got as fixed_ids. Those points get no
+    new edges among themselves; points sharing a fixed id start as one tracklet
+    that keeps the id, and two such tracklets never merge.
+    
+    Args: as tracklet_edges, and
+        fixed_ids: (n_fixed,) int ids (-1: none) of the first n_fixed points, whole
+            leading frames (n_fixed is one of offsets), or None.
+        first_new_id: the first id given to a new tracklet (above every fixed id).
     
     Returns:
-        (P,) int64 tracklet id per point, numbered 0.. in order of first point;
-        -1 for NaN rows.
+        (P,) int64 tracklet id per point: fixed ids for the tracklets carried on,
+        new ones numbered from first_new_id in order of first point; -1 for NaN rows.
     """
 def edge_extrema(centre: numpy.typing.ArrayLike, neighbour: numpy.typing.ArrayLike, idx: numpy.typing.ArrayLike, counts: numpy.typing.ArrayLike | None = None) -> tuple[numpy.ndarray, numpy.ndarray]:
     """
@@ -145,6 +153,44 @@ def knn_positions(points: numpy.typing.ArrayLike, k: typing.SupportsInt | typing
     
     Neighbour rule: the k nearest valid points of the same frame, the point itself included (rank 0, distance 0), sorted by (distance, index). When k exceeds the frame's m valid points, slots m..k-1 repeat the farthest neighbour (sorted order and max-aggregation unchanged). Padding rows (i >= counts[b]) get index -1 and distance inf.
     """
+def label_candidates(sums: numpy.typing.ArrayLike, q: typing.SupportsFloat | typing.SupportsIndex = 1.0, max_candidates: typing.SupportsInt | typing.SupportsIndex = 0) -> tuple[numpy.ndarray, numpy.ndarray, numpy.ndarray]:
+    """
+    The labels each tracklet can take, from its summed scores (tracklet_score_sums).
+    
+    A tracklet's score is sums^(1/q) (q > 0) or sums (q = 0); its candidates are the
+    real labels scoring above its dustbin score and above 0, the only labels
+    tracklet_labels can give it. Keeping only these is what lets a long take keep
+    its finished tracklets cheaply.
+    
+    Args:
+        sums: (n_tracklets, L + 1) float64 sums, last column the dustbin; q: their norm's order.
+        max_candidates: keep only this many of each tracklet's best (ties: lower
+            label); 0 keeps all. A tracklet whose kept ones are all taken in its
+            frames then becomes a ghost where the whole take would give it a worse label.
+    
+    Returns:
+        (ptr, labels, scores): (n_tracklets + 1,) int64 row starts and (C,) int32
+        labels / (C,) float32 scores in label order: tracklet t's candidates are
+        [ptr[t], ptr[t+1]).
+    """
+def labels_from_candidates(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, ptr: numpy.typing.ArrayLike, labels: numpy.typing.ArrayLike, scores: numpy.typing.ArrayLike, n_labels: typing.SupportsInt | typing.SupportsIndex) -> tuple[numpy.ndarray, numpy.ndarray]:
+    """
+    tracklet_labels from each tracklet's candidate labels (label_candidates).
+    
+    Tracklets are visited in descending order of their best candidate's score
+    (ties by id); each takes its best candidate (ties: lower label) still free in
+    every frame it spans, else it is a ghost (-1). So tracklet_labels(ids, offsets,
+    c, q) equals labels_from_candidates(ids, offsets, *label_candidates(
+    tracklet_score_sums(ids, c, q, n), q), n_labels = L).
+    
+    Args:
+        ids: (P,) int tracklet id per point (-1: none); offsets: (T + 1,) frame offsets.
+        ptr, labels, scores: the candidates as label_candidates gives them, a row per id.
+        n_labels: L, the number of real labels.
+    
+    Returns:
+        (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.
+    """
 def set_num_threads(n: typing.SupportsInt | typing.SupportsIndex) -> None:
     """
     Set the number of threads the kernels use (no effect without OpenMP).
@@ -238,6 +284,22 @@ def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike
     
     Returns:
         (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts.
+    """
+def tracklet_score_sums(ids: numpy.typing.ArrayLike, confidences: numpy.typing.ArrayLike, q: typing.SupportsFloat | typing.SupportsIndex = 1.0, n_tracklets: typing.SupportsInt | typing.SupportsIndex = 0) -> numpy.ndarray:
+    """
+    The per-tracklet sums that tracklet_labels pools (RoMo Sec. 3.2, Eq. 3), before the 1/q root.
+    
+    sums[t, l] = sum over the points p of tracklet t of c_pl^q (q > 0), or of
+    [l is p's arg-max] (q = 0). Sums over batches of a take add up, so a take
+    can be pooled batch by batch (labels_from_score_sums then labels it).
+    
+    Args:
+        ids: (P,) int tracklet id per point in [0, n_tracklets), -1 for none.
+        confidences: (P, L + 1) float probabilities, last column the dustbin.
+        q: the norm's order, q >= 0; n_tracklets: rows of the result.
+    
+    Returns:
+        (n_tracklets, L + 1) float64 sums.
     """
 def twist_rotation(axis: numpy.typing.ArrayLike, cos_sin: numpy.typing.ArrayLike) -> numpy.ndarray:
     """

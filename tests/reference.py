@@ -117,16 +117,32 @@ def tracklet_edges_ref(points, offsets, features=None, window=8, th_pos=0.05, th
     return E[:, 0].astype(np.int64), E[:, 1].astype(np.int64), E[:, 2], E[:, 3], E[:, 4]
 
 
-def cluster_tracklets_ref(later, earlier, weight, offsets, window, valid):
-    """Greedy clique clustering with dict-based tracklets (frame -> point), ids by first point."""
+def cluster_tracklets_ref(later, earlier, weight, offsets, window, valid, fixed_ids=(), first_new_id=0):
+    """Greedy clique clustering with dict-based tracklets (frame -> point), ids by first point.
+    fixed_ids: ids of the first points (a continued take): no edges among them, groups of
+    one id start merged and keep it, two groups holding fixed points never merge."""
     P = int(offsets[-1])
+    n_fixed = len(fixed_ids)
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
     adjacent = set(zip(later.tolist(), earlier.tolist()))
     owner = list(range(P))
     members = {p: {int(frame[p]): p} for p in range(P)}
+    fixed = set()
+    first_of = {}
+    for p in range(n_fixed):
+        if fixed_ids[p] < 0 or not valid[p]:
+            continue
+        head = first_of.setdefault(int(fixed_ids[p]), p)
+        if head != p:
+            members[head][int(frame[p])] = p
+            owner[p] = head
+            del members[p]
+        fixed.add(head)
     for e in np.lexsort((earlier, later, weight)):
+        if later[e] < n_fixed:
+            continue
         a, b = owner[later[e]], owner[earlier[e]]
-        if a == b:
+        if a == b or (a in fixed and b in fixed):
             continue
         small, large = (b, a) if len(members[b]) <= len(members[a]) else (a, b)
         S, L = members[small], members[large]
@@ -148,11 +164,19 @@ def cluster_tracklets_ref(later, earlier, weight, offsets, window, valid):
             L[f] = x
             owner[x] = large
         del members[small]
+        if small in fixed:
+            fixed.add(large)
     ids = np.full(P, -1, np.int64)
-    names = {}
+    names, next_id = {}, first_new_id
     for p in range(P):
-        if valid[p]:
-            ids[p] = names.setdefault(owner[p], len(names))
+        if not valid[p]:
+            continue
+        if owner[p] not in names:  # p is the first point of its tracklet
+            if p < n_fixed and fixed_ids[p] >= 0:
+                names[owner[p]] = int(fixed_ids[p])
+            else:
+                names[owner[p]], next_id = next_id, next_id + 1
+        ids[p] = names[owner[p]]
     return ids
 
 

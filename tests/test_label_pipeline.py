@@ -262,3 +262,71 @@ def test_root_fit_recovers_the_residual_rotation_from_the_waist_markers(rng):
     rows[:W] = 0  # frame 0: nothing found
     R_fit, ok = _root_fit(model, rows, slots, frame, pts.reshape(-1, 3), B, LabelConfig())
     assert not ok[0] and ok[1:].all() and (R_fit[0] == np.eye(3)).all()
+
+
+def _random_batches(raw, n_labels, batch, seed=0):
+    """(t0, t1, confidences, features) batches of peaked random confidences, made on the fly."""
+    rng = np.random.default_rng(seed)
+    for t0 in range(0, raw.n_frames, batch):
+        t1 = min(raw.n_frames, t0 + batch)
+        n = raw.offsets[t1] - raw.offsets[t0]
+        yield t0, t1, rng.dirichlet(np.full(n_labels + 1, 0.2), n).astype(np.float32), rng.normal(size=(n, 8)).astype(np.float32)
+
+
+def test_labeling_memory_stays_bounded_on_a_long_take():
+    # 20,000 frames of 40 points: the whole take's confidences would take 59 MB; labeling
+    # it batch by batch must never hold them (numpy allocations, traced).
+    import tracemalloc
+
+    from romo.labeling.pipeline import label_batches
+    from romo.bodies import default_template
+
+    names = default_template().layout.names
+    T, n = 20000, 40
+    rng = np.random.default_rng(1)
+    walk = np.cumsum(rng.normal(0, 0.002, (T, n, 3)), 0).astype(np.float32) + rng.uniform(-1, 1, (1, n, 3)).astype(np.float32)
+    raw = RawTake(walk.reshape(-1, 3), np.arange(T + 1, dtype=np.int64) * n, 120.0)
+    whole_bytes = T * n * (len(names) + 1) * 4
+    tracemalloc.start()
+    out = label_batches(raw, _random_batches(raw, len(names), 256), names, LabelConfig(batch_frames=256, use_features=False))
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert out.point_labels.shape == (T * n,) and (out.point_labels >= 0).mean() > 0.5
+    # Kept per point: labels, ids, top-K labels and confidences, markers out: about 90 bytes.
+    assert peak < 0.6 * whole_bytes, (peak, whole_bytes)
+
+
+def test_point_confidence_is_that_of_the_final_label():
+    from romo.labeling.pipeline import TOP_K, labels_from_confidences
+
+    take = still_take(frames=12)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    N = 73
+    rng = np.random.default_rng(3)
+    conf = rng.dirichlet(np.full(N + 1, 0.05), len(raw.points)).astype(np.float32)
+    feats = np.zeros((len(raw.points), 1), np.float32)
+    for cfg in (LabelConfig(batch_frames=5, use_tracklets=False), LabelConfig(batch_frames=5, use_features=False)):
+        out = labels_from_confidences(raw, conf, feats, default_template().layout.names, cfg)
+        real = out.point_labels >= 0
+        exact = conf[np.arange(len(conf)), np.where(real, out.point_labels, N)]
+        rank = (conf[:, :N] > exact[:, None]).sum(1)
+        inside = ~real | (rank < TOP_K)
+        np.testing.assert_array_equal(out.point_confidence[inside], exact[inside])
+        assert (out.point_confidence[~inside] == 0).all() and (exact[~inside] <= 1 / (TOP_K + 1)).all()
+        assert real.sum() > 100
+
+
+def test_label_batches_rejects_batches_that_do_not_fit():
+    from romo.labeling.pipeline import label_batches
+
+    take = still_take(frames=4)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    names = default_template().layout.names
+    n = raw.offsets[2]
+    good = np.full((n, 74), 1 / 74, np.float32)
+    with pytest.raises(ValueError, match="expected frames from 0"):
+        label_batches(raw, iter([(1, 2, good, None)]), names, LabelConfig())
+    with pytest.raises(ValueError, match="confidences of shape"):
+        label_batches(raw, iter([(0, 2, good[:, :10], None)]), names, LabelConfig())
+    with pytest.raises(ValueError, match="ended at frame 2 of 4"):
+        label_batches(raw, iter([(0, 2, good, None)]), names, LabelConfig())

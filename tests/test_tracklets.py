@@ -2,7 +2,9 @@ import numpy as np
 import pytest
 from reference import cluster_tracklets_ref, moving_markers, tracklet_edges_ref, tracklet_labels_ref
 
-from romo.kernels import build_tracklets, tracklet_edges, tracklet_labels
+from romo.kernels import (build_tracklets, label_candidates, labels_from_candidates, tracklet_edges, tracklet_labels,
+                          tracklet_score_sums)
+from romo.labeling.tracklets import ScorePool, TrackletConfig, TrackletStream
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -184,3 +186,148 @@ def test_tracklets_pool_noisy_confidences_on_a_toy_take():
     labels, _ = tracklet_labels(ids, offsets, conf.astype(np.float32), q=1.0)
     assert (labels == truth).mean() > 0.9
     assert (labels == truth).mean() > (single == truth).mean() - 0.02
+
+
+def _split(pts, off, t):
+    """(points, offsets) of frames [0, t) and [t, T)."""
+    return (pts[:off[t]], off[:t + 1]), (pts[off[t]:], off[t:] - off[t])
+
+
+@pytest.mark.parametrize("with_features", [False, True])
+def test_continued_clustering_matches_reference(rng, with_features):
+    # The second half of a take clustered after the last `window` frames of the first,
+    # which keep the ids they got: kernel and reference agree exactly.
+    pts, off, truth = moving_markers(50, 12, rng, n_ghosts=3, drop=0.15, speed=0.02)
+    pts[rng.random(len(pts)) < 0.02] = np.nan
+    feats = noisy_features(truth, rng) if with_features else None
+    W, cut = PARAMS["window"], 23
+    first_ids = build_tracklets(pts[:off[cut]], off[:cut + 1], None if feats is None else feats[:off[cut]], **PARAMS)
+    a = off[cut - W]
+    fixed = first_ids[a:]
+    sub_pts, sub_off = pts[a:], off[cut - W:] - a
+    sub_f = None if feats is None else feats[a:]
+    n_new = int(first_ids.max()) + 1
+    ids = build_tracklets(sub_pts, sub_off, sub_f, **PARAMS, fixed_ids=fixed, first_new_id=n_new)
+    later, earlier, w = tracklet_edges(sub_pts, sub_off, sub_f, **PARAMS)
+    valid = np.isfinite(sub_pts).all(1)
+    np.testing.assert_array_equal(ids, cluster_tracklets_ref(later, earlier, w, sub_off, W, valid, fixed, n_new))
+    np.testing.assert_array_equal(ids[:len(fixed)], fixed)  # the carried points keep their ids
+    assert np.isin(ids[len(fixed):], fixed).any() and (ids[len(fixed):] >= n_new).any()
+
+
+def test_stream_equals_whole_take_on_well_separated_markers(rng):
+    pts, off, truth = moving_markers(300, 10, rng, drop=0.1, speed=0.004)
+    cfg = TrackletConfig(window_s=2 / 120, th_pos=0.05)
+    whole = build_tracklets(pts, off, window=cfg.window(120.0), th_pos=cfg.th_pos, th_fet=cfg.th_fet, lam=cfg.lam)
+    for batch in (1, 7, 64, 300):
+        stream = TrackletStream(120.0, cfg)
+        ids = np.concatenate([stream.push(*_part(pts, off, t0, min(300, t0 + batch))) for t0 in range(0, 300, batch)])
+        np.testing.assert_array_equal(ids, whole)
+        assert stream.n_tracklets == whole.max() + 1
+        assert len(stream._counts) <= cfg.window(120.0)  # only the window is kept between pushes
+
+
+def _part(pts, off, t0, t1):
+    return pts[off[t0]:off[t1]], off[t0:t1 + 1] - off[t0]
+
+
+def _purity(ids, truth):
+    real = ids >= 0
+    hits = 0
+    for t in np.unique(ids[real]):
+        lab = truth[ids == t]
+        hits += np.bincount(lab + 1).max()
+    return hits / real.sum()
+
+
+@pytest.mark.parametrize("with_features", [False, True])
+def test_stream_keeps_tracklets_whole_across_batches(rng, with_features):
+    # Ghosts and drop-outs: batch boundaries change little (purity, tracklet count), and
+    # the streamed tracklets are still cliques with one point per frame.
+    pts, off, truth = moving_markers(240, 15, rng, n_ghosts=4, drop=0.1, speed=0.01)
+    feats = noisy_features(truth, rng) if with_features else None
+    cfg = TrackletConfig(window_s=4 / 120, th_pos=0.08, th_fet=0.6, lam=0.2)
+    kw = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
+    whole = build_tracklets(pts, off, feats, **kw)
+    stream = TrackletStream(120.0, cfg)
+    parts = []
+    for t0 in range(0, 240, 32):
+        p, o = _part(pts, off, t0, min(240, t0 + 32))
+        parts.append(stream.push(p, o, None if feats is None else feats[off[t0]:off[t0] + len(p)]))
+    ids = np.concatenate(parts)
+    assert abs(_purity(ids, truth) - _purity(whole, truth)) < 0.01
+    assert len(np.unique(ids)) <= 1.05 * len(np.unique(whole))
+    frame = np.repeat(np.arange(240), np.diff(off))
+    edges = edge_set(*tracklet_edges(pts, off, feats, **kw)[:2])
+    for t in np.unique(ids):
+        members = np.nonzero(ids == t)[0]
+        assert len(set(frame[members])) == len(members)
+        for i, a in enumerate(members):
+            for b in members[i + 1:]:
+                if frame[b] - frame[a] <= 4:
+                    assert (b, a) in edges
+    def crossing(ids):  # tracklets across the first boundary
+        return sum((frame[ids == t] < 32).any() and (frame[ids == t] >= 32).any() for t in np.unique(ids[ids >= 0]))
+
+    assert crossing(whole) >= 5 and crossing(ids) >= 0.7 * crossing(whole)
+
+
+@pytest.mark.parametrize("q", [0.0, 1.0, 2.0, 0.5])
+def test_candidates_give_the_same_labels(rng, q):
+    pts, off, truth = moving_markers(60, 8, rng, n_ghosts=2, drop=0.1)
+    ids = build_tracklets(pts, off, **PARAMS)
+    conf = rng.dirichlet(np.ones(9) * 0.3, len(pts)).astype(np.float32)
+    n = int(ids.max()) + 1
+    whole = tracklet_labels(ids, off, conf, q)
+    sums = tracklet_score_sums(ids, conf, q, n)
+    assert sums.shape == (n, 9) and sums.dtype == np.float64
+    ptr, labels, scores = label_candidates(sums, q)
+    assert ptr.shape == (n + 1,) and len(labels) == len(scores) == ptr[-1]
+    # The candidates are exactly the labels above the dustbin (and above 0).
+    want = [np.nonzero((sums[t, :8] > sums[t, 8]) & (sums[t, :8] > 0))[0] for t in range(n)]
+    np.testing.assert_array_equal(np.diff(ptr), [len(w) for w in want])
+    np.testing.assert_array_equal(labels, np.concatenate(want))
+    root = sums if q in (0.0, 1.0) else sums ** (1 / q)
+    np.testing.assert_allclose(scores, np.concatenate([root[t, w] for t, w in enumerate(want)]), rtol=1e-6)
+    for got, want in zip(labels_from_candidates(ids, off, ptr, labels, scores, 8), whole):
+        np.testing.assert_array_equal(got, want)
+    # At most 2 kept: each tracklet's 2 best, in label order.
+    ptr2, labels2, scores2 = label_candidates(sums, q, max_candidates=2)
+    np.testing.assert_array_equal(np.diff(ptr2), np.minimum(np.diff(ptr), 2))
+    for t in range(n):
+        mine = labels[ptr[t]:ptr[t + 1]][np.lexsort((labels[ptr[t]:ptr[t + 1]], -scores[ptr[t]:ptr[t + 1]]))][:2]
+        np.testing.assert_array_equal(labels2[ptr2[t]:ptr2[t + 1]], np.sort(mine))
+
+
+@pytest.mark.parametrize("q", [0.0, 1.0, 2.0])
+def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q):
+    # The same tracklets pooled batch by batch, closed as they end, then resolved.
+    pts, off, truth = moving_markers(90, 8, rng, n_ghosts=2, drop=0.1, speed=0.005)
+    ids = build_tracklets(pts, off, **PARAMS)
+    conf = rng.dirichlet(np.ones(9) * 0.3, len(pts)).astype(np.float32)
+    frame = np.repeat(np.arange(90), np.diff(off))
+    pool = ScorePool(9, q)
+    for t0 in range(0, 90, 20):
+        a, b = off[t0], off[min(90, t0 + 20)]
+        pool.add(ids[a:b], conf[a:b])
+        recent = ids[(frame >= t0 + 20 - PARAMS["window"]) & (frame < t0 + 20)]
+        pool.close_all_but(recent)
+        assert len(pool.open_ids) <= len(np.unique(recent))
+    np.testing.assert_array_equal(pool.labels(ids, off), tracklet_labels(ids, off, conf, q)[0])
+    assert (ids[np.diff(np.r_[-1, ids]) != 0] >= 0).all()
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: build_tracklets(np.zeros((4, 3), np.float32), [0, 2, 4], fixed_ids=[0], first_new_id=1), "whole leading frames"),
+    (lambda: build_tracklets(np.zeros((4, 3), np.float32), [0, 2, 4], fixed_ids=[0, 3], first_new_id=2), "first_new_id"),
+    (lambda: build_tracklets(np.zeros((4, 3), np.float32), [0, 2, 4], fixed_ids=[1, 1], first_new_id=2), "two points of frame"),
+    (lambda: tracklet_score_sums([0, 2], np.ones((2, 3), np.float32), 1.0, 2), "n_tracklets"),
+    (lambda: label_candidates(np.ones((2, 3), np.float32)), "float64"),
+    (lambda: label_candidates(-np.ones((2, 3))), "finite values >= 0"),
+    (lambda: labels_from_candidates([0, 3], [0, 2], [0, 0, 0], [], [], 2), "a row per tracklet"),
+    (lambda: labels_from_candidates([0, 1], [0, 2], [0, 1, 1], [5], [1.0], 2), "n_labels"),
+    (lambda: labels_from_candidates([0, 1], [0, 2], [0, 2, 1], [0], [1.0], 2), "ptr"),
+])
+def test_batch_by_batch_kernels_reject_bad_input(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()

@@ -303,45 +303,108 @@ Args:
 Returns:
     (n_tracklets, L + 1) float64 sums.)doc");
   m.def(
-      "labels_from_score_sums",
-      [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& sums_in, double q) -> Pair {
+      "label_candidates",
+      [](const ArrayLike& sums_in, double q, int64_t max_candidates) -> Triple {
+        check_shape(sums_in, "sums", {-1, -1}, "(n_tracklets, L + 1)");
+        if (precision_of(sums_in, "sums") != Precision::f64) fail("sums: expected float64 (from tracklet_score_sums)");
+        const auto sums = contiguous<double>(sums_in);
+        const int64_t n_tr = sums.shape(0), L1 = sums.shape(1);
+        if (L1 < 1) fail("sums: expected L + 1 >= 1 columns (the last is the dustbin)");
+        for (int64_t i = 0; i < n_tr * L1; ++i)
+          if (!(sums.data()[i] >= 0) || !std::isfinite(sums.data()[i])) fail("sums: expected finite values >= 0");
+        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+        if (max_candidates < 0) fail("max_candidates: expected >= 0 (0: all), got " + std::to_string(max_candidates));
+        std::vector<int64_t> ptr;
+        std::vector<int32_t> label;
+        std::vector<float> score;
+        {
+          py::gil_scoped_release release;
+          label_candidates(sums.data(), n_tr, L1, q, ptr, label, score, max_candidates);
+        }
+        const py::ssize_t C = static_cast<py::ssize_t>(label.size());
+        auto ptr_out = empty<int64_t>({n_tr + 1});
+        auto label_out = empty<int32_t>({C});
+        auto score_out = empty<float>({C});
+        std::copy(ptr.begin(), ptr.end(), ptr_out.mutable_data());
+        std::copy(label.begin(), label.end(), label_out.mutable_data());
+        std::copy(score.begin(), score.end(), score_out.mutable_data());
+        return Triple(ptr_out, label_out, score_out);
+      },
+      py::arg("sums"), py::arg("q") = 1.0, py::arg("max_candidates") = 0,
+      R"doc(The labels each tracklet can take, from its summed scores (tracklet_score_sums).
+
+A tracklet's score is sums^(1/q) (q > 0) or sums (q = 0); its candidates are the
+real labels scoring above its dustbin score and above 0, the only labels
+tracklet_labels can give it. Keeping only these is what lets a long take keep
+its finished tracklets cheaply.
+
+Args:
+    sums: (n_tracklets, L + 1) float64 sums, last column the dustbin; q: their norm's order.
+    max_candidates: keep only this many of each tracklet's best (ties: lower
+        label); 0 keeps all. A tracklet whose kept ones are all taken in its
+        frames then becomes a ghost where the whole take would give it a worse label.
+
+Returns:
+    (ptr, labels, scores): (n_tracklets + 1,) int64 row starts and (C,) int32
+    labels / (C,) float32 scores in label order: tracklet t's candidates are
+    [ptr[t], ptr[t+1]).)doc");
+  m.def(
+      "labels_from_candidates",
+      [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& ptr_in, const ArrayLike& label_in,
+         const ArrayLike& score_in, int64_t n_labels) -> Pair {
         const auto ids = int64_array(ids_in, "ids");
         check_shape(ids, "ids", {-1}, "(P,)");
         const py::ssize_t P = ids.shape(0);
         const auto off = check_offsets_for(offsets, P);
         const int64_t T = off.shape(0) - 1;
         const int64_t n_needed = check_tracklet_ids(ids, off.data(), T, "ids");
-        check_shape(sums_in, "sums", {-1, -1}, "(n_tracklets, L + 1)");
-        if (precision_of(sums_in, "sums") != Precision::f64) fail("sums: expected float64 (from tracklet_score_sums)");
-        const auto sums = contiguous<double>(sums_in);
-        const int64_t n_tr = sums.shape(0), L1 = sums.shape(1);
-        if (L1 < 1) fail("sums: expected L + 1 >= 1 columns (the last is the dustbin)");
+        const auto ptr = int64_array(ptr_in, "ptr");
+        check_shape(ptr, "ptr", {-1}, "(n_tracklets + 1,)");
+        const int64_t n_tr = ptr.shape(0) - 1;
         if (n_tr < n_needed)
-          fail("sums: expected a row per tracklet id (at least " + std::to_string(n_needed) + "), got " + std::to_string(n_tr));
-        for (int64_t i = 0; i < n_tr * L1; ++i)
-          if (!(sums.data()[i] >= 0) || !std::isfinite(sums.data()[i])) fail("sums: expected finite values >= 0");
-        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+          fail("ptr: expected a row per tracklet id (at least " + std::to_string(n_needed + 1) + " entries), got " + std::to_string(n_tr + 1));
+        const auto label64 = int64_array(label_in, "labels");
+        check_shape(label64, "labels", {-1}, "(C,)");
+        const py::ssize_t C = label64.shape(0);
+        check_shape(score_in, "scores", {C}, "(C,) matching labels");
+        const auto score = as_float32(score_in, "scores");
+        if (n_labels < 0) fail("n_labels: expected >= 0, got " + std::to_string(n_labels));
+        const int64_t* pp = ptr.data();
+        if (pp[0] != 0 || pp[n_tr] != C) fail("ptr: expected ptr[0] = 0 and ptr[-1] = C = " + std::to_string(C));
+        for (int64_t t = 0; t < n_tr; ++t)
+          if (pp[t + 1] < pp[t]) fail("ptr: expected non-decreasing values");
+        std::vector<int32_t> label(C);
+        for (py::ssize_t c = 0; c < C; ++c) {
+          const int64_t l = label64.data()[c];
+          if (l < 0 || l >= n_labels)
+            fail("labels: expected values in [0, n_labels = " + std::to_string(n_labels) + "), got " + std::to_string(l));
+          if (!std::isfinite(score.data()[c])) fail("scores: expected finite values");
+          label[c] = static_cast<int32_t>(l);
+        }
         auto point_labels = empty<int32_t>({P});
         std::vector<int32_t> per_tracklet;
         {
           py::gil_scoped_release release;
-          labels_from_score_sums(ids.data(), P, off.data(), T, sums.data(), n_tr, L1, q, point_labels.mutable_data(),
-                                 per_tracklet);
+          labels_from_candidates(ids.data(), P, off.data(), T, n_tr, pp, label.data(), score.data(), n_labels,
+                                 point_labels.mutable_data(), per_tracklet);
         }
         auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
         std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
         return Pair(point_labels, tl);
       },
-      py::arg("ids"), py::arg("offsets"), py::arg("sums"), py::arg("q") = 1.0,
-      R"doc(tracklet_labels from summed scores (tracklet_score_sums, added over a take's batches).
+      py::arg("ids"), py::arg("offsets"), py::arg("ptr"), py::arg("labels"), py::arg("scores"), py::arg("n_labels"),
+      R"doc(tracklet_labels from each tracklet's candidate labels (label_candidates).
 
-score = sums^(1/q) (q > 0) or sums (q = 0); conflicts are resolved as in
-tracklet_labels, so tracklet_labels(ids, offsets, c, q) equals
-labels_from_score_sums(ids, offsets, tracklet_score_sums(ids, c, q, n), q).
+Tracklets are visited in descending order of their best candidate's score
+(ties by id); each takes its best candidate (ties: lower label) still free in
+every frame it spans, else it is a ghost (-1). So tracklet_labels(ids, offsets,
+c, q) equals labels_from_candidates(ids, offsets, *label_candidates(
+tracklet_score_sums(ids, c, q, n), q), n_labels = L).
 
 Args:
     ids: (P,) int tracklet id per point (-1: none); offsets: (T + 1,) frame offsets.
-    sums: (n_tracklets, L + 1) float64, a row per id; q: the norm's order used for the sums.
+    ptr, labels, scores: the candidates as label_candidates gives them, a row per id.
+    n_labels: L, the number of real labels.
 
 Returns:
     (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.)doc");

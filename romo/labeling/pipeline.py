@@ -8,8 +8,9 @@
    the segmenter's P(hand)-weighted mean) or, in models without one, from the body net's
    wrist and hand-back markers (hands.py); the hand net labels each hand's points in it
    (10 labels + dustbin; the left hand mirrored);
-5. tracklets over the whole take from positions and features (C++), L-q pooled labels
-   with per-frame conflicts resolved (C++), labeled markers out.
+5. tracklets from positions and features (C++), carried from batch to batch, L-q
+   pooled labels with per-frame conflicts resolved (C++) at the end of the take,
+   labeled markers out (label_batches: bounded memory on long takes).
 
 A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
 """
@@ -22,7 +23,7 @@ import numpy as np
 from romo import kernels
 from romo.kernels import centre_frames, repack
 from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, to_hand_frame
-from romo.labeling.tracklets import TrackletConfig
+from romo.labeling.tracklets import ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
 
 
@@ -258,57 +259,123 @@ def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):
     return _part_confidences(model.whole, _aligned(model, pts, mask), mask, config.sinkhorn_iters)
 
 
-def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Per-point confidences (P, L + 1) (last column: dustbin) and features (P, d),
-    config.batch_frames frames at a time; every frame is centred on its mean first."""
-    T, P = raw.n_frames, len(raw.points)
-    conf = feats = None
+def network_batches(model, raw: RawTake, config: LabelConfig):
+    """Yields, for each batch of config.batch_frames frames [t0, t1), (t0, t1, confidences
+    (V, L + 1) (last column: dustbin), features (V, d)) of its V points; every frame is
+    centred on its mean first."""
+    T = raw.n_frames
     run = _staged_batch if model.staged else _whole_batch
+    L1 = len(model.marker_names) + 1
     for t0 in range(0, T, config.batch_frames):
         t1 = min(T, t0 + config.batch_frames)
         a, b = raw.offsets[t0], raw.offsets[t1]
         pts, counts = kernels.pad_ragged(raw.points[a:b], raw.offsets[t0:t1 + 1] - a)
         mask = np.arange(pts.shape[1])[None] < counts[:, None]
         if not mask.any():
+            yield t0, t1, np.zeros((0, L1), np.float32), None
             continue
         pts, _ = centre_frames(pts, mask)
         c, f = run(model, pts, mask, config)
-        if conf is None:
-            conf = np.zeros((P, c.shape[1]), np.float32)
-            feats = np.zeros((P, f.shape[1]), np.float32)
-        conf[a:b], feats[a:b] = c, f
-    if conf is None:  # no point at all
-        conf, feats = np.zeros((P, len(model.marker_names) + 1), np.float32), np.zeros((P, 1), np.float32)
-    return conf, feats
+        yield t0, t1, c, f
+
+
+def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point confidences (P, L + 1) (last column: dustbin) and features (P, d) of a whole
+    take (for evaluation: label_take itself never holds them for more than a batch)."""
+    P = len(raw.points)
+    conf = np.zeros((P, len(model.marker_names) + 1), np.float32)
+    feats = None
+    for t0, t1, c, f in network_batches(model, raw, config):
+        a, b = raw.offsets[t0], raw.offsets[t1]
+        conf[a:b] = c
+        if f is not None:
+            feats = np.zeros((P, f.shape[1]), np.float32) if feats is None else feats
+            feats[a:b] = f
+    return conf, (np.zeros((P, 1), np.float32) if feats is None else feats)
 
 
 def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) -> LabeledTake:
     """Labels a raw take (points in metres, any frame rate) with a LabelingModel (None: the
-    default model shipped with romo); see the module docstring for the stages."""
+    default model shipped with romo); see the module docstring for the stages. Memory
+    stays bounded on long takes: the networks' confidences and features live for one
+    batch of config.batch_frames frames (label_batches)."""
     if model is None:
         from romo.labeling.model import load_model
 
         model = load_model()
-    names = tuple(model.marker_names)
-    conf, feats = network_confidences(model, raw, config)
-    return labels_from_confidences(raw, conf, feats, names, config)
+    return label_batches(raw, network_batches(model, raw, config), tuple(model.marker_names), config)
 
 
 def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, names, config: LabelConfig) -> LabeledTake:
-    """The tracklet and labeling stages on given per-point confidences (P, N + 1) and features (P, d)."""
+    """The tracklet and labeling stages on given per-point confidences (P, N + 1) and
+    features (P, d) of a whole take, batch by batch as label_take runs them."""
     if conf.shape != (len(raw.points), len(names) + 1):
         raise ValueError(f"conf: expected shape ({len(raw.points)}, {len(names) + 1}), got {conf.shape}")
-    if config.use_tracklets:
-        tc = config.tracklets
-        ids = kernels.build_tracklets(raw.points, raw.offsets, feats if config.use_features else None,
-                                      window=tc.window(raw.rate), th_pos=tc.th_pos, th_fet=tc.th_fet, lam=tc.lam)
-    else:
-        ids = np.arange(len(raw.points), dtype=np.int64)
-    labels, _ = kernels.tracklet_labels(ids, raw.offsets, conf, config.tracklets.q)
-    T, N = raw.n_frames, len(names)
+    if feats.shape[0] != len(raw.points):
+        raise ValueError(f"feats: expected {len(raw.points)} rows, got {feats.shape}")
+    T, off = raw.n_frames, raw.offsets
+    batches = ((t0, min(T, t0 + config.batch_frames), conf[off[t0]:off[min(T, t0 + config.batch_frames)]],
+                feats[off[t0]:off[min(T, t0 + config.batch_frames)]]) for t0 in range(0, T, config.batch_frames))
+    return label_batches(raw, batches, names, config)
+
+
+TOP_K = 8  # per-point confidences kept for the final labels (see label_batches)
+
+
+def label_batches(raw: RawTake, batches, names, config: LabelConfig) -> LabeledTake:
+    """The tracklet and labeling stages, batch by batch: `batches` yields (t0, t1,
+    confidences (V, N + 1), features (V, d) or None) for consecutive frame ranges.
+
+    Tracklets carry across batches (TrackletStream) and their L-q sums add up
+    (ScorePool); the labels are resolved once the take is over. Between batches only
+    the tracklet ids (P,), each point's TOP_K most confident labels with their
+    confidences and its dustbin confidence are kept, with the sums of the open
+    tracklets and the candidate labels of the closed ones (ScorePool). A point's
+    reported confidence is that of its final label when the label is among its TOP_K
+    (always so when the confidence is over 1 / (TOP_K + 1), since a row sums to at
+    most 1), else 0. Without tracklets (config.use_tracklets False) each frame's
+    conflicts are resolved within its batch.
+    """
+    T, P, N = raw.n_frames, len(raw.points), len(names)
+    off = raw.offsets
+    q = config.tracklets.q
+    k = min(TOP_K, N)
+    top_labels = np.zeros((P, k), np.int16)
+    top_conf = np.zeros((P, k), np.float32)
+    dustbin = np.zeros(P, np.float32)
+    labels = np.full(P, -1, np.int32)
+    ids = np.full(P, -1, np.int64)
+    stream = TrackletStream(raw.rate, config.tracklets) if config.use_tracklets else None
+    pool = ScorePool(N + 1, q)
+    done = 0
+    for t0, t1, c, f in batches:
+        a, b = off[t0], off[t1]
+        if t0 != done or c.shape != (b - a, N + 1):
+            raise ValueError(f"batch of frames {t0}..{t1}: expected frames from {done} and confidences of shape "
+                             f"({b - a}, {N + 1}), got {c.shape}")
+        done = t1
+        if b > a:
+            best = np.argpartition(-c[:, :N], k - 1, axis=1)[:, :k] if k < N else np.broadcast_to(np.arange(N), (b - a, N))
+            top_labels[a:b] = best
+            top_conf[a:b] = np.take_along_axis(c, best, 1)
+            dustbin[a:b] = c[:, N]
+        local = off[t0:t1 + 1] - a
+        if stream is not None:
+            use_f = config.use_features and f is not None
+            ids[a:b] = stream.push(raw.points[a:b], local, f if use_f else None)
+            pool.add(ids[a:b], c)
+            pool.close_all_but(stream.open_ids)
+        elif b > a:
+            labels[a:b] = kernels.tracklet_labels(np.arange(b - a, dtype=np.int64), local, c, q)[0]
+    if done != T:
+        raise ValueError(f"batches ended at frame {done} of {T}")
+    if stream is not None:
+        labels = pool.labels(ids, off)
     markers = np.full((T, N, 3), np.nan, np.float32)
-    frame = np.repeat(np.arange(T), np.diff(raw.offsets))
+    frame = np.repeat(np.arange(T), np.diff(off))
     real = labels >= 0
     markers[frame[real], labels[real]] = raw.points[real]
-    confidence = conf[np.arange(len(labels)), np.where(real, labels, N)] if len(labels) else np.zeros(0, np.float32)
+    own = top_labels == labels[:, None]
+    found = own.any(1) & real
+    confidence = np.where(found, top_conf[np.arange(P), own.argmax(1)], np.where(real, 0, dustbin))
     return LabeledTake(markers, labels, confidence.astype(np.float32), tuple(names), raw.rate)

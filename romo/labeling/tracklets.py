@@ -46,3 +46,127 @@ def tracklets_of(points: np.ndarray, offsets: np.ndarray, rate: float, config: T
     """Tracklet id per point (P,) for a raw cloud (points (P, 3) metres, offsets (T + 1,)) at `rate` Hz."""
     return kernels.build_tracklets(points, offsets, features, window=config.window(rate), th_pos=config.th_pos,
                                    th_fet=config.th_fet, lam=config.lam)
+
+
+class TrackletStream:
+    """Tracklets of a take built frame batch by frame batch, with bounded memory.
+
+    Each push clusters its frames together with the last `window` frames of the
+    batches before (kernels.build_tracklets with fixed_ids): tracklets carry across
+    batch boundaries and keep their ids. Only those frames' points and features are
+    kept between pushes. Within a batch the clustering is the whole-take greedy one;
+    at a boundary, two tracklets that both reach back before it are not merged there.
+    """
+
+    def __init__(self, rate: float, config: TrackletConfig = TrackletConfig()):
+        self.config = config
+        self.window = config.window(rate)
+        self.n_tracklets = 0
+        self._points = np.zeros((0, 3), np.float32)
+        self._counts = np.zeros(0, np.int64)  # points per kept frame
+        self._features = None
+        self._ids = np.zeros(0, np.int64)
+
+    @property
+    def open_ids(self) -> np.ndarray:
+        """Ids of the tracklets that can still grow: those holding a point of the kept frames."""
+        return np.unique(self._ids[self._ids >= 0])
+
+    def push(self, points: np.ndarray, offsets: np.ndarray, features: np.ndarray | None = None) -> np.ndarray:
+        """The tracklet ids (P,) of the next frames' points (points (P, 3) metres, offsets
+        (T + 1,), features (P, d) or None; give features in every push or in none)."""
+        points = np.asarray(points, np.float32)
+        offsets = np.asarray(offsets, np.int64)
+        if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != len(points):
+            raise ValueError(f"offsets: expected (T + 1,) from 0 to P = {len(points)}")
+        if (features is None) != (self._features is None) and len(self._ids) and len(points):
+            raise ValueError("features: give them in every push or in none")
+        if features is None and self._features is not None and not len(points):
+            features = np.zeros((0, self._features.shape[1]), np.float32)  # an empty batch keeps the features on
+        c = self.config
+        n_fixed = len(self._ids)
+        all_points = np.concatenate([self._points, points])
+        counts = np.concatenate([self._counts, np.diff(offsets)])
+        all_offsets = np.r_[0, np.cumsum(counts)].astype(np.int64)
+        all_features = None
+        if features is not None:
+            features = np.asarray(features, np.float32)
+            old = self._features
+            if old is None or not len(old):
+                old = np.zeros((0, features.shape[1]), np.float32)
+            if not len(features):  # an empty batch's features may have any width
+                features = np.zeros((0, old.shape[1]), np.float32)
+            if features.ndim != 2 or len(features) != len(points) or features.shape[1] != old.shape[1]:
+                raise ValueError(f"features: expected shape ({len(points)}, {old.shape[1] or 'd'}), got {features.shape}")
+            all_features = np.concatenate([old, features])
+        ids = kernels.build_tracklets(all_points, all_offsets, all_features, window=self.window, th_pos=c.th_pos,
+                                      th_fet=c.th_fet, lam=c.lam, fixed_ids=self._ids, first_new_id=self.n_tracklets)
+        self.n_tracklets = max(self.n_tracklets, int(ids.max(initial=-1)) + 1)
+        # Keep the last `window` frames for the next push.
+        keep_frames = min(self.window, len(counts))
+        start = all_offsets[len(counts) - keep_frames]
+        self._points, self._counts, self._ids = all_points[start:], counts[len(counts) - keep_frames:], ids[start:]
+        self._features = None if all_features is None else all_features[start:]
+        return ids[n_fixed:]
+
+
+class ScorePool:
+    """The L-q pooled label scores of a take's tracklets, summed batch by batch, with
+    bounded memory.
+
+    Open tracklets (those that may still grow) keep their sums over all L + 1 columns
+    (kernels.tracklet_score_sums); a closed one keeps only its candidates, the labels
+    it can still take (kernels.label_candidates), its max_candidates best at most
+    (0: all): usually one or two, none for a ghost. `labels` then resolves the take's
+    conflicts (kernels.labels_from_candidates) as kernels.tracklet_labels does on the
+    whole take's confidences: exactly so, unless a tracklet finds all its kept
+    candidates taken (it is then a ghost, where the whole take would give it its
+    next best label).
+    """
+
+    def __init__(self, n_columns: int, q: float, max_candidates: int = 8):
+        self.q = q
+        self.max_candidates = max_candidates
+        self.n_labels = n_columns - 1
+        self.open_ids = np.zeros(0, np.int64)  # sorted
+        self.open_sums = np.zeros((0, n_columns), np.float64)
+        self._closed = []  # (ids (m,), ptr (m + 1,), labels (C,), scores (C,)) per close
+
+    def add(self, ids: np.ndarray, confidences: np.ndarray) -> None:
+        """Adds the confidences (P, L + 1) of points with tracklet ids (P,) (-1: none)."""
+        real = ids >= 0
+        if not real.any():
+            return
+        used, local = np.unique(ids[real], return_inverse=True)
+        part = kernels.tracklet_score_sums(local, np.ascontiguousarray(confidences[real]), self.q, len(used))
+        merged = np.union1d(self.open_ids, used)
+        sums = np.zeros((len(merged), self.open_sums.shape[1]), np.float64)
+        sums[np.searchsorted(merged, self.open_ids)] = self.open_sums
+        sums[np.searchsorted(merged, used)] += part
+        self.open_ids, self.open_sums = merged, sums
+
+    def close_all_but(self, still_open: np.ndarray) -> None:
+        """Closes every open tracklet not in still_open (ids that may still get points)."""
+        keep = np.isin(self.open_ids, still_open)
+        if (~keep).any():
+            ptr, labels, scores = kernels.label_candidates(self.open_sums[~keep], self.q, self.max_candidates)
+            self._closed.append((self.open_ids[~keep], ptr, labels, scores))
+        self.open_ids, self.open_sums = self.open_ids[keep], self.open_sums[keep]
+
+    def labels(self, ids: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """Closes every tracklet and returns the label of each point (P,) int32 (-1 ghost)."""
+        self.close_all_but(np.zeros(0, np.int64))
+        n = int(ids.max(initial=-1)) + 1
+        count = np.zeros(n + 1, np.int64)
+        rows_label, rows_score, rows_tid = [], [], []
+        for tid, ptr, lab, sc in self._closed:
+            per = np.diff(ptr)
+            count[tid + 1] += per
+            rows_tid.append(np.repeat(tid, per))
+            rows_label.append(lab)
+            rows_score.append(sc)
+        tid = np.concatenate(rows_tid) if rows_tid else np.zeros(0, np.int64)
+        order = np.argsort(tid, kind="stable")
+        lab = np.concatenate(rows_label)[order] if rows_label else np.zeros(0, np.int32)
+        sc = np.concatenate(rows_score)[order] if rows_score else np.zeros(0, np.float32)
+        return kernels.labels_from_candidates(ids, offsets, np.cumsum(count), lab, sc, self.n_labels)[0]
