@@ -3,7 +3,7 @@ import numpy as np
 from romo.bodies import default_template
 from romo.kernels import repack
 from romo.labeling.hands import HandRig
-from romo.train.batches import body_batch, hand_batch, sample_frames
+from romo.train.batches import body_batch, hand_align_batch, hand_batch, sample_frames
 from tests_helpers import still_take
 
 
@@ -31,6 +31,38 @@ def test_body_and_hand_batches_hold_what_each_net_labels(rng):
     # hands alike (the left one mirrored).
     rest = t.layout.rest_positions[rig.finger_index["right"]] - rig.centre
     np.testing.assert_allclose(hp[hm], rest[hl[hm]], atol=1e-4)
+
+
+def test_self_centred_hand_batches_and_hand_aligner_batches(rng):
+    from romo.labeling.hands import MIRROR, fit_hand_frames
+
+    t = default_template()
+    take = still_take(frames=10)
+    fb = sample_frames(take, t.layout.parts, 8, rng)
+    rig = HandRig.from_layout(t.layout)
+    # frame="own": the rest fingers again, but about their own mean (every finger seen).
+    hp, hm, hl = hand_batch(fb, rig, rng, noise_deg=0.0, ghost_share=0.0, leak=0.0, frame="own", centre_noise=0.0)
+    rest = t.layout.rest_positions[rig.finger_index["right"]]
+    np.testing.assert_allclose(hp[hm], (rest - rest.mean(0))[hl[hm]], atol=1e-4)
+    # The hand aligner's samples: the points near each hand, centred on its fingers,
+    # and the rotation that takes them to the rest hand frame.
+    ap, am, R = hand_align_batch(fb, rig, rng, radius=0.17, centre_noise=0.0)
+    assert ap.shape[0] == R.shape[0] == 16 and am.sum(1).min() >= 14  # 10 fingers + 4 wrist markers
+    for i in (0, 8):  # a left (mirrored) and a right sample
+        side = "left" if i < 8 else "right"
+        pts = fb.points[i % 8] @ MIRROR.T if side == "left" else fb.points[i % 8]
+        lab = fb.labels[i % 8]
+        wrist = np.stack([pts[lab == m][0] for m in rig.wrist_index[side]])[None]
+        np.testing.assert_allclose(R[i], fit_hand_frames(wrist, rig)[0][0], atol=1e-5)
+        assert np.linalg.norm(ap[i][am[i]], axis=1).max() < 0.17
+        # In the rest frame (R^T x per row) about the fingers' centroid, the sample's
+        # fingers are the rest fingers about theirs.
+        order = [np.nonzero(lab == m)[0][0] for m in rig.finger_index[side]]
+        fingers = pts[order]
+        centre = fingers.mean(0)
+        in_sample = [np.nonzero(np.linalg.norm(ap[i] - (f - centre), axis=1) < 1e-5)[0].size == 1 for f in fingers]
+        assert all(in_sample)
+        np.testing.assert_allclose((fingers - centre) @ R[i], rest - rest.mean(0), atol=1e-4)
 
 
 def test_hand_markers_are_placed_more_precisely_than_body_markers(rng):

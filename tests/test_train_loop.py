@@ -38,16 +38,19 @@ def test_every_task_trains_and_bundles_into_a_model(shared_data, tmp_path):
     from romo.takes import RawTake
     from tests_helpers import still_take
 
-    for task in ("aligner", "segmenter", "body", "hand", "labeler"):
-        metrics = train_labeler(dataclasses.replace(TINY, task=task, steps=2), shared_data, tmp_path / task, max_bodies=2,
-                                log=lambda s: None)
-        key = "val_angle_deg" if task == "aligner" else "val_accuracy"
-        assert 0 <= metrics[key] <= (180 if task == "aligner" else 1)
-    ck = {n: str(tmp_path / n / "checkpoint.pt") for n in ("aligner", "segmenter", "body", "hand")}
+    for task in ("aligner", "segmenter", "body", "hand", "hand_aligner", "labeler"):
+        own = {"hand_frame": "own"} if task == "hand" else {}
+        metrics = train_labeler(dataclasses.replace(TINY, task=task, steps=2, **own), shared_data, tmp_path / task,
+                                max_bodies=2, log=lambda s: None)
+        key = "val_angle_deg" if "aligner" in task else "val_accuracy"
+        assert 0 <= metrics[key] <= (180 if "aligner" in task else 1)
+    ck = {n: str(tmp_path / n / "checkpoint.pt") for n in ("aligner", "segmenter", "body", "hand", "hand_aligner")}
     out = tmp_path / "model.pt"
-    assert main(["bundle", *(f"--{n}={p}" for n, p in ck.items()), "--info", '{"command": "test"}', "-o", str(out)]) == 0
+    assert main(["bundle", *(f"--{n.replace('_', '-')}={p}" for n, p in ck.items()), "--info", '{"command": "test"}',
+                 "-o", str(out)]) == 0
     model = load_model(out)
     assert model.staged and model.info == {"command": "test"} and model.configs["hand"]["trained_steps"] == 2
+    assert model.hand_aligner is not None and model.hand_aligner.axes == (0, 1) and model.hand_frame == "own"
     take = still_take(frames=20)
     labeled = label_take(RawTake(take.points, take.offsets, take.rate), model)
     assert labeled.markers.shape == (20, 73, 3) and np.isfinite(labeled.point_confidence).all()
@@ -55,3 +58,21 @@ def test_every_task_trains_and_bundles_into_a_model(shared_data, tmp_path):
         LabelingModel.from_checkpoints(body=ck["segmenter"])
     assert main(["bundle", "--whole", str(tmp_path / "labeler" / "checkpoint.pt"), "-o", str(tmp_path / "w.pt")]) == 0
     assert not load_model(tmp_path / "w.pt").staged
+
+
+@pytest.mark.shared_data
+def test_a_run_can_start_from_another_runs_weights(shared_data, tmp_path):
+    logs = []
+    train_labeler(TINY, shared_data, tmp_path / "a", max_bodies=2, log=logs.append)
+    first = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)["model"]
+    init = str(tmp_path / "a" / "checkpoint.pt")
+    cfg = dataclasses.replace(TINY, steps=1, init_from=init, lr=1e-12)
+    train_labeler(cfg, shared_data, tmp_path / "b", max_bodies=2, log=logs.append)
+    assert any(f"initialised from {init} (step 4)" in line for line in logs)
+    tuned = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["model"]
+    for k, v in first.items():  # one step at a vanishing learning rate: still the first run's weights
+        torch.testing.assert_close(tuned[k], v, rtol=1e-4, atol=1e-6)
+    with pytest.raises(ValueError, match="not a 'segmenter' checkpoint"):
+        train_labeler(dataclasses.replace(cfg, task="segmenter"), shared_data, tmp_path / "c", max_bodies=2)
+    with pytest.raises(ValueError, match="do not fit"):
+        train_labeler(dataclasses.replace(cfg, width=8), shared_data, tmp_path / "d", max_bodies=2)
