@@ -330,3 +330,16 @@ def test_label_batches_rejects_batches_that_do_not_fit():
         label_batches(raw, iter([(0, 2, good[:, :10], None)]), names, LabelConfig())
     with pytest.raises(ValueError, match="ended at frame 2 of 4"):
         label_batches(raw, iter([(0, 2, good, None)]), names, LabelConfig())
+
+
+def test_hand_aligner_input_leaves_out_what_the_body_net_is_sure_of():
+    from romo.labeling.pipeline import _sure_other
+
+    rows = np.zeros((3, 54), np.float32)
+    rows[0, 25], rows[1, 3], rows[2, 3] = 0.9, 0.9, 0.9  # a wrist marker, then another marker twice
+    mask = np.array([[True, True, True, True, False]])
+    slot = np.array([[0, 1, 2, 3, -1]])
+    sure = _sure_other(rows, np.array([0, 1, 2]), np.array([1.0, 1.0, 0.3]), np.array([25, 26, 27, 28]), slot, mask)
+    # the wrist marker stays, the sure other marker goes, the unsure one (P(body) 0.3) and a
+    # point the body net never saw stay; padding is never "sure".
+    assert sure.tolist() == [[False, True, False, False, False]]

@@ -46,8 +46,12 @@ def test_self_centred_hand_batches_and_hand_aligner_batches(rng):
     np.testing.assert_allclose(hp[hm], (rest - rest.mean(0))[hl[hm]], atol=1e-4)
     # The hand aligner's samples: the points near each hand, centred on its fingers,
     # and the rotation that takes them to the rest hand frame.
-    ap, am, R = hand_align_batch(fb, rig, rng, radius=0.17, centre_noise=0.0)
+    ap, am, R = hand_align_batch(fb, rig, rng, radius=0.17, centre_noise=0.0, other_keep=1.0)
     assert ap.shape[0] == R.shape[0] == 16 and am.sum(1).min() >= 14  # 10 fingers + 4 wrist markers
+    # Without the other markers: exactly the hand's fingers and wrist markers (no ghost
+    # near a still hand here).
+    bare = hand_align_batch(fb, rig, rng, radius=0.17, centre_noise=0.0, other_keep=0.0)[1]
+    assert (bare.sum(1) == 14).all() and (am.sum(1) >= bare.sum(1)).all()
     for i in (0, 8):  # a left (mirrored) and a right sample
         side = "left" if i < 8 else "right"
         pts = fb.points[i % 8] @ MIRROR.T if side == "left" else fb.points[i % 8]

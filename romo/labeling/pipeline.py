@@ -99,6 +99,9 @@ def _hand_frames(body_rows: np.ndarray, body_frame: np.ndarray, body_pts: np.nda
 
 
 HAND_RADIUS = 0.17  # metres around a hand's centre that its aligner sees (hand_align_batch's radius)
+# A hand aligner leaves out the points it surely need not see: another body marker than
+# the hand's wrist markers (P(body) x the body net's confidence) or the other hand's.
+SURE_OTHER = 0.5
 
 
 def _hand_centres(src: np.ndarray, mask: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -111,9 +114,9 @@ def _hand_centres(src: np.ndarray, mask: np.ndarray, weight: np.ndarray) -> tupl
 
 
 def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.ndarray, has: np.ndarray) -> np.ndarray:
-    """The hand aligner's rotation per frame (B, 3, 3) from every valid point within
-    HAND_RADIUS of the hand centre (B, 3) (identity where `has` is False); src: centred
-    frames (B, n, 3), mirrored for a left hand."""
+    """The hand aligner's rotation per frame (B, 3, 3) from the valid points (mask (B, n))
+    within HAND_RADIUS of the hand centre (B, 3) (identity where `has` is False); src:
+    centred frames (B, n, 3), mirrored for a left hand."""
     import torch
 
     from romo.nets.align import rotation
@@ -127,6 +130,19 @@ def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.nd
         with torch.no_grad():
             R[rows] = rotation(model.hand_aligner(torch.from_numpy(hp), torch.from_numpy(hm))).numpy()
     return R
+
+
+def _sure_other(rows: np.ndarray, idx: np.ndarray, weight: np.ndarray, wrist: np.ndarray, slot: np.ndarray,
+                mask: np.ndarray) -> np.ndarray:
+    """(B, n) the points the body net surely labels as a body marker other than a hand's
+    wrist markers: P(body) x its best other label's confidence >= SURE_OTHER.
+    rows (V_b, 54): the body net's confidences of the valid points idx (V_b,) with
+    segmentation weights weight (V_b,); slot (B, n) each valid point's index."""
+    other = np.ones(rows.shape[1] - 1, bool)
+    other[wrist] = False
+    sure = np.zeros(int(mask.sum()), bool)
+    sure[idx] = weight * rows[:, :-1][:, other].max(1) >= SURE_OTHER
+    return np.where(mask, sure[np.maximum(slot, 0)], False)
 
 
 def _aligned(model, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
@@ -217,7 +233,9 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
         if hand_frame == "own":  # the hand aligner's rotation, about the hand's own centre
             src = pts @ MIRROR.T if side == "left" else pts
             centre, has = _hand_centres(src, keep, weight[side])
-            R = _aligned_hand_frames(model, src, mask, centre, has)
+            other_hand = weight["right" if side == "left" else "left"] >= SURE_OTHER
+            clutter = _sure_other(rows, idx, w[:, 0], rig.wrist_index[side], slot, mask) | other_hand
+            R = _aligned_hand_frames(model, src, mask & ~clutter, centre, has)
             src = np.einsum("bji,bnj->bni", R, src - centre[:, None]).astype(np.float32)
             hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
             hand_in.append(np.where(hm[..., None], hp, 0))

@@ -84,12 +84,16 @@ def _true_hand_frames(fb: FrameBatch, pts: np.ndarray, rig, side: str):
     return fit_hand_frames(wrist, rig)
 
 
-def hand_align_batch(fb: FrameBatch, rig, rng: np.random.Generator, radius: float = 0.17, centre_noise: float = 0.01):
+def hand_align_batch(fb: FrameBatch, rig, rng: np.random.Generator, radius: float = 0.17, centre_noise: float = 0.01,
+                     other_keep: float = 0.2):
     """The hand aligner's input, two samples per frame (left mirrored, then right), only
-    where the hand has a finger point and 3 wrist markers are seen: every point (any
-    part, ghosts too) within `radius` metres of the fingers' centroid (moved by a normal
-    error of std centre_noise metres per axis, as a segmentation leaves it), centred on
-    that centroid. Target: the hand frame fitted to the true wrist markers.
+    where the hand has a finger point and 3 wrist markers are seen: the points within
+    `radius` metres of the fingers' centroid (moved by a normal error of std
+    centre_noise metres per axis, as a segmentation leaves it), centred on that
+    centroid: fingers, ghosts, the hand's wrist and hand-back markers, and each other
+    body marker or finger of the other hand with probability other_keep (the pipeline
+    drops those the body net or the segmenter is sure of: markers near a hand, of a
+    thigh or the other hand, made the aligner's error grow with their number). Target: the hand frame fitted to the true wrist markers.
     Returns (points (S, m, 3), mask (S, m), R (S, 3, 3)) float32 / bool."""
     from romo.labeling.hands import MIRROR
 
@@ -102,7 +106,8 @@ def hand_align_batch(fb: FrameBatch, rig, rng: np.random.Generator, radius: floa
         centre = np.where(fingers[..., None], pts, 0).sum(1) / np.maximum(fingers.sum(1), 1)[:, None]
         centre = centre + rng.normal(0, centre_noise, centre.shape)
         local = pts - centre[:, None]
-        keep = fb.mask & ok[:, None] & (np.linalg.norm(local, axis=-1) < radius)
+        other = ((fb.parts == 0) & ~np.isin(fb.labels, rig.wrist_index[side])) | (fb.parts == 3 - part)
+        keep = fb.mask & ok[:, None] & (np.linalg.norm(local, axis=-1) < radius) & (~other | (rng.random(other.shape) < other_keep))
         outs.append((local[ok], keep[ok], R[ok]))
     local = np.concatenate([o[0] for o in outs]).astype(np.float32)
     keep = np.concatenate([o[1] for o in outs])
