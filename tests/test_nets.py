@@ -175,3 +175,17 @@ def test_canonical_loss_is_zero_at_the_truth_and_ignores_far_ghosts():
     assert canonical_loss(off, pts, mask, R).item() == pytest.approx(0.0, abs=1e-10)
     off[1, 0, 0] += 0.1  # a near point's does: 0.01 m^2 over the 11 near points
     assert canonical_loss(off, pts, mask, R).item() == pytest.approx(0.01 / 11, rel=1e-4)
+
+
+def test_sorted_quantiles_match_torch_nanquantile(rng):
+    from romo.nets.align import QUANTILES, sorted_quantiles
+
+    x = torch.from_numpy(rng.normal(size=(4, 9, 7)))
+    counts = torch.from_numpy(rng.integers(0, 8, (4, 9)))
+    counts[0, 0], counts[0, 1] = 0, 1
+    valid = torch.arange(7) < counts[..., None]
+    ours = sorted_quantiles(x.masked_fill(~valid, float("inf")).sort(-1).values, counts, QUANTILES)
+    ref = torch.nanquantile(x.masked_fill(~valid, float("nan")), torch.tensor(QUANTILES, dtype=x.dtype), dim=-1)
+    ref = torch.nan_to_num(ref.permute(1, 2, 0), nan=0.0)
+    torch.testing.assert_close(ours, ref, rtol=1e-12, atol=1e-12)
+    assert (ours[0, 0] == 0).all() and torch.allclose(ours[0, 1], x[0, 1, 0].expand(len(QUANTILES)))
