@@ -88,7 +88,8 @@ struct Span {
 }  // namespace
 
 TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_t T,
-                             const float* features, int64_t d, const TrackletParams& prm, int64_t first_row) {
+                             const float* features, int64_t d, const TrackletParams& prm, int64_t first_row,
+                             const float* point_th_pos) {
   const int64_t P = offsets[T];
   std::vector<FramePoints> frames(T);
   std::vector<std::unique_ptr<FrameTree>> trees(T);
@@ -121,7 +122,6 @@ TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_
   std::vector<std::vector<int32_t>> nbr_f(T);
   std::vector<std::vector<float>> w_f(T);
   std::vector<std::vector<int64_t>> cnt_f(T);
-  const float r2 = prm.th_pos * prm.th_pos;
 #pragma omp parallel for schedule(dynamic, 64)
   for (int64_t t = 0; t < T; ++t) {
     std::vector<std::pair<uint32_t, float>> hits;
@@ -131,13 +131,15 @@ TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_
     for (int64_t p = std::max(offsets[t], first_row); p < offsets[t + 1]; ++p) {
       if (!is_valid(points + 3 * p)) continue;
       row.clear();
+      const float th_p = point_th_pos ? point_th_pos[p] : prm.th_pos;
       for (int64_t s = std::max<int64_t>(0, t - prm.window); s < t; ++s) {
         if (!trees[s]) continue;
         hits.clear();
-        RadiusCollector rc{r2, &hits};
+        RadiusCollector rc{th_p * th_p, &hits};
         trees[s]->findNeighbors(rc, points + 3 * p, SearchParams());
         for (const auto& h : hits) {
           const int32_t q = frames[s].global[h.first];
+          if (point_th_pos && h.second > point_th_pos[q] * point_th_pos[q]) continue;  // within the smaller of the two
           float w_fet = 0.f;
           if (features) {
             const float* a = unit.data() + p * d;

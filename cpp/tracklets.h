@@ -26,9 +26,11 @@ struct TrackletGraph {
 // [offsets[t], offsets[t+1]); rows with a NaN coordinate take no part.
 // features (P, d) or nullptr for positions only (then weight = w_pos).
 // Only points p >= first_row get rows (earlier ones are still found as neighbours).
+// point_th_pos (P,) metres, or nullptr: per-point distance thresholds replacing
+// params.th_pos; two points are joined only within the smaller of theirs.
 TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_t T,
                              const float* features, int64_t d, const TrackletParams& params,
-                             int64_t first_row = 0);
+                             int64_t first_row = 0, const float* point_th_pos = nullptr);
 
 // Greedy clustering: edges in ascending weight (ties by later point, then
 // earlier point); an edge merges its two tracklets when the union has at most

@@ -6,7 +6,7 @@ import numpy
 import numpy.typing
 import typing
 __all__: list[str] = ['build_tracklets', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'label_candidates', 'labels_from_candidates', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'tracklet_score_sums', 'twist_rotation', 'twist_swing']
-def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, fixed_ids: numpy.typing.ArrayLike | None = None, first_new_id: typing.SupportsInt | typing.SupportsIndex = 0) -> numpy.ndarray:
+def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, fixed_ids: numpy.typing.ArrayLike | None = None, first_new_id: typing.SupportsInt | typing.SupportsIndex = 0, point_th_pos: numpy.typing.ArrayLike | None = None) -> numpy.ndarray:
     """
     Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
     
@@ -245,7 +245,7 @@ def swing_rotation(a: numpy.typing.ArrayLike, b: numpy.typing.ArrayLike) -> nump
     Returns:
         (..., 3, 3) rotations with R a/|a| = b/|b|.
     """
-def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1) -> tuple[numpy.ndarray, numpy.ndarray, numpy.ndarray]:
+def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, point_th_pos: numpy.typing.ArrayLike | None = None) -> tuple[numpy.ndarray, numpy.ndarray, numpy.ndarray]:
     """
     Candidate tracklet edges (RoMo Sec. 3.2, Eq. 2).
     
@@ -258,6 +258,9 @@ def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLi
         offsets: (T + 1,) int, frame t holds points[offsets[t]:offsets[t+1]].
         features: (P, d) float, or None for positions only.
         window: W in frames; th_pos in metres; th_fet in [0, 2]; lam in metres.
+        point_th_pos: (P,) float metres, or None: per-point distance thresholds in
+            place of th_pos; two points are joined only within the smaller of theirs
+            (so fingers, 2 cm apart, can be held to less than the body's markers).
     
     Returns:
         (later, earlier, weight): (E,) int64 point indices (later > earlier, in

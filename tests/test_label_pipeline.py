@@ -343,3 +343,23 @@ def test_hand_aligner_input_leaves_out_what_the_body_net_is_sure_of():
     # the wrist marker stays, the sure other marker goes, the unsure one (P(body) 0.3) and a
     # point the body net never saw stay; padding is never "sure".
     assert sure.tolist() == [[False, True, False, False, False]]
+
+
+def test_finger_points_are_tracked_with_their_own_threshold():
+    # Finger marker 53 vanishes after frame 4; marker 54, 2 cm away, shows from frame 5.
+    # Under the body's 4 cm they join one tracklet and 54 takes 53's label; with the
+    # labels' parts known, finger points are held to th_pos_hand (1 cm) and both come out right.
+    from romo.labeling.pipeline import labels_from_confidences
+
+    names = default_template().layout.names
+    parts = np.asarray(default_template().layout.parts)
+    pts = np.array([[0.0, 0, 1]] * 5 + [[0.02, 0, 1]] * 5, np.float32)
+    raw = RawTake(pts, np.arange(11, dtype=np.int64), 120.0)
+    conf = np.full((10, 74), 0.001, np.float32)
+    conf[:5, 53], conf[5:, 54], conf[5:, 53] = 0.9, 0.5, 0.3
+    feats = np.ones((10, 4), np.float32)
+    cfg = LabelConfig(batch_frames=4)
+    assert labels_from_confidences(raw, conf, feats, names, cfg).point_labels.tolist() == [53] * 10
+    assert labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels.tolist() == [53] * 5 + [54] * 5
+    with pytest.raises(ValueError, match="parts"):
+        labels_from_confidences(raw, conf, feats, names, cfg, parts[:5])

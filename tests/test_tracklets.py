@@ -331,3 +331,28 @@ def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q):
 def test_batch_by_batch_kernels_reject_bad_input(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_per_point_thresholds_match_reference(rng):
+    # Half the markers (fingers) held to 2 cm, the rest to 8 cm: an edge needs the smaller.
+    pts, off, truth = moving_markers(40, 12, rng, n_ghosts=3, drop=0.1, speed=0.01, extent=(0.2, 0.2, 0.2))
+    th = np.where(truth % 2 == 0, 0.02, 0.08).astype(np.float32)
+    kw = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
+    later, earlier, w = tracklet_edges(pts, off, None, **kw, point_th_pos=th)
+    r_later, r_earlier, _, r_pos, _ = tracklet_edges_ref(pts, off, None, **kw, point_th_pos=th)
+    limit = np.minimum(th[r_later], th[r_earlier])
+    near = np.abs(r_pos - limit) < 1e-5
+    ours = edge_set(later, earlier)
+    assert edge_set(r_later[~near], r_earlier[~near]) <= ours <= edge_set(r_later, r_earlier) | edge_set(r_later[near], r_earlier[near])
+    assert len(ours) < len(edge_set(*tracklet_edges(pts, off, None, **kw)[:2]))  # the 2 cm points lost edges
+    ids = build_tracklets(pts, off, None, **kw, point_th_pos=th)
+    np.testing.assert_array_equal(ids, cluster_tracklets_ref(later, earlier, w, off, 4, np.isfinite(pts).all(1)))
+    # The stream takes them too, batch by batch: the same as the whole take here.
+    stream = TrackletStream(120.0, TrackletConfig(window_s=4 / 120, th_pos=0.08, th_fet=0.6, lam=0.2))
+    streamed = np.concatenate([stream.push(*_part(pts, off, t0, min(40, t0 + 40)), None, th[off[t0]:off[min(40, t0 + 40)]])
+                               for t0 in (0,)])
+    np.testing.assert_array_equal(streamed, ids)
+    with pytest.raises(ValueError, match="point_th_pos"):
+        build_tracklets(pts, off, point_th_pos=-th)
+    with pytest.raises(ValueError, match="point_th_pos"):
+        build_tracklets(pts, off, point_th_pos=th[:-1])

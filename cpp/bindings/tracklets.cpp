@@ -107,20 +107,37 @@ py::array_t<int64_t, py::array::c_style> check_offsets_for(const ArrayLike& offs
   return off;
 }
 
+// Per-point distance thresholds (P,) metres, finite and > 0 on valid points; empty when not given.
+py::array_t<float, py::array::c_style> check_point_thresholds(const OptArray& th, const Take& t) {
+  py::array_t<float, py::array::c_style> out;
+  if (!th.has_value()) return out;
+  check_shape(*th, "point_th_pos", {t.P}, "(P,) with P matching points");
+  out = as_float32(*th, "point_th_pos");
+  const float* p = t.points.data();
+  for (int64_t i = 0; i < t.P; ++i) {
+    if (std::isnan(p[3 * i]) || std::isnan(p[3 * i + 1]) || std::isnan(p[3 * i + 2])) continue;
+    const float v = out.data()[i];
+    if (!(v > 0) || !std::isfinite(v))
+      fail("point_th_pos[" + std::to_string(i) + "]: expected a finite distance > 0 (metres), got " + std::to_string(v));
+  }
+  return out;
+}
+
 }  // namespace
 
 void bind_tracklets(py::module_& m) {
   m.def(
       "tracklet_edges",
       [](const ArrayLike& points, const ArrayLike& offsets, const OptArray& features, int64_t window,
-         double th_pos, double th_fet, double lam) -> Triple {
+         double th_pos, double th_fet, double lam, const OptArray& point_th_pos) -> Triple {
         const Take t = check_take(points, offsets);
         const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
         const Features f = check_features(features, t);
+        const auto th = check_point_thresholds(point_th_pos, t);
         TrackletGraph g;
         {
           py::gil_scoped_release release;
-          g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm);
+          g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm, 0, th.size() ? th.data() : nullptr);
         }
         const py::ssize_t E = static_cast<py::ssize_t>(g.nbr.size());
         auto later = empty<int64_t>({E});
@@ -135,7 +152,7 @@ void bind_tracklets(py::module_& m) {
         return Triple(later, earlier, weight);
       },
       py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
-      py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1,
+      py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1, py::arg("point_th_pos") = py::none(),
       R"doc(Candidate tracklet edges (RoMo Sec. 3.2, Eq. 2).
 
 Points m in frame i and n in frame j are joined when 0 < |i - j| <= window,
@@ -147,6 +164,9 @@ Args:
     offsets: (T + 1,) int, frame t holds points[offsets[t]:offsets[t+1]].
     features: (P, d) float, or None for positions only.
     window: W in frames; th_pos in metres; th_fet in [0, 2]; lam in metres.
+    point_th_pos: (P,) float metres, or None: per-point distance thresholds in
+        place of th_pos; two points are joined only within the smaller of theirs
+        (so fingers, 2 cm apart, can be held to less than the body's markers).
 
 Returns:
     (later, earlier, weight): (E,) int64 point indices (later > earlier, in
@@ -154,10 +174,12 @@ Returns:
   m.def(
       "build_tracklets",
       [](const ArrayLike& points, const ArrayLike& offsets, const OptArray& features, int64_t window,
-         double th_pos, double th_fet, double lam, const OptArray& fixed_ids_in, int64_t first_new_id) -> py::array {
+         double th_pos, double th_fet, double lam, const OptArray& fixed_ids_in, int64_t first_new_id,
+         const OptArray& point_th_pos) -> py::array {
         const Take t = check_take(points, offsets);
         const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
         const Features f = check_features(features, t);
+        const auto th = check_point_thresholds(point_th_pos, t);
         py::array_t<int64_t, py::array::c_style> fixed;
         int64_t n_fixed = 0;
         if (fixed_ids_in.has_value()) {
@@ -175,7 +197,8 @@ Returns:
         std::vector<int64_t> ids;
         {
           py::gil_scoped_release release;
-          const TrackletGraph g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm, n_fixed);
+          const TrackletGraph g = tracklet_graph(t.points.data(), t.offsets.data(), t.T, f.ptr(), f.d, prm, n_fixed,
+                                                 th.size() ? th.data() : nullptr);
           ids = cluster_tracklets(g, t.points.data(), t.offsets.data(), t.T, prm.window, n_fixed ? fixed.data() : nullptr,
                                   n_fixed, first_new_id);
         }
@@ -185,7 +208,7 @@ Returns:
       },
       py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
       py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1, py::arg("fixed_ids") = py::none(),
-      py::arg("first_new_id") = 0,
+      py::arg("first_new_id") = 0, py::arg("point_th_pos") = py::none(),
       R"doc(Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
 
 Edges as in tracklet_edges are taken in ascending weight (ties: by later,

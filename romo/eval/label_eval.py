@@ -39,7 +39,7 @@ def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS) -> dict[str, di
         raw = RawTake(take.points, take.offsets, take.rate)
         conf, feats = network_confidences(model, raw, _FULL)
         for name, cfg in configs.items():
-            pred[name].append(labels_from_confidences(raw, conf, feats, names, cfg).point_labels)
+            pred[name].append(labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels)
         true.append(take.labels)
     t = np.concatenate(true)
     out = {}

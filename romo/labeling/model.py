@@ -107,6 +107,13 @@ class LabelingModel:
         return default_template().layout.rest_positions[self.waist_index].astype(np.float32)
 
     @functools.cached_property
+    def parts(self) -> np.ndarray | None:
+        """(N,) the part of each label (0 body, 1 left hand, 2 right hand) when the model
+        labels the default template's markers, else None."""
+        layout = default_template().layout
+        return np.asarray(layout.parts) if tuple(layout.names) == tuple(self.marker_names) else None
+
+    @functools.cached_property
     def rig(self) -> HandRig:
         """The hand geometry hand frames fit to (the default template's)."""
         return HandRig.from_layout(default_template().layout)

@@ -321,12 +321,14 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
         from romo.labeling.model import load_model
 
         model = load_model()
-    return label_batches(raw, network_batches(model, raw, config), tuple(model.marker_names), config)
+    return label_batches(raw, network_batches(model, raw, config), tuple(model.marker_names), config, model.parts)
 
 
-def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, names, config: LabelConfig) -> LabeledTake:
+def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, names, config: LabelConfig,
+                            parts: np.ndarray | None = None) -> LabeledTake:
     """The tracklet and labeling stages on given per-point confidences (P, N + 1) and
-    features (P, d) of a whole take, batch by batch as label_take runs them."""
+    features (P, d) of a whole take, batch by batch as label_take runs them (parts: as
+    in label_batches)."""
     if conf.shape != (len(raw.points), len(names) + 1):
         raise ValueError(f"conf: expected shape ({len(raw.points)}, {len(names) + 1}), got {conf.shape}")
     if feats.shape[0] != len(raw.points):
@@ -334,15 +336,19 @@ def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, n
     T, off = raw.n_frames, raw.offsets
     batches = ((t0, min(T, t0 + config.batch_frames), conf[off[t0]:off[min(T, t0 + config.batch_frames)]],
                 feats[off[t0]:off[min(T, t0 + config.batch_frames)]]) for t0 in range(0, T, config.batch_frames))
-    return label_batches(raw, batches, names, config)
+    return label_batches(raw, batches, names, config, parts)
 
 
 TOP_K = 8  # per-point confidences kept for the final labels (see label_batches)
 
 
-def label_batches(raw: RawTake, batches, names, config: LabelConfig) -> LabeledTake:
+def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.ndarray | None = None) -> LabeledTake:
     """The tracklet and labeling stages, batch by batch: `batches` yields (t0, t1,
     confidences (V, N + 1), features (V, d) or None) for consecutive frame ranges.
+
+    parts: (N,) part of each label (0 body, 1 left hand, 2 right hand) or None. A point
+    with more than half its label confidence on hand labels is tracked with
+    config.tracklets.th_pos_hand instead of th_pos (None: th_pos for every point).
 
     Tracklets carry across batches (TrackletStream) and their L-q sums add up
     (ScorePool); the labels are resolved once the take is over. Between batches only
@@ -356,6 +362,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig) -> LabeledT
     """
     T, P, N = raw.n_frames, len(raw.points), len(names)
     off = raw.offsets
+    if parts is not None and np.shape(parts) != (N,):
+        raise ValueError(f"parts: expected shape ({N},), got {np.shape(parts)}")
+    hand_labels = None if parts is None else np.nonzero(np.asarray(parts) > 0)[0]
     q = config.tracklets.q
     k = min(TOP_K, N)
     top_labels = np.zeros((P, k), np.int16)
@@ -380,7 +389,11 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig) -> LabeledT
         local = off[t0:t1 + 1] - a
         if stream is not None:
             use_f = config.use_features and f is not None
-            ids[a:b] = stream.push(raw.points[a:b], local, f if use_f else None)
+            th = None
+            if hand_labels is not None and len(hand_labels):
+                fingers = c[:, hand_labels].sum(1) > 0.5 * c[:, :N].sum(1)
+                th = np.where(fingers, config.tracklets.th_pos_hand, config.tracklets.th_pos).astype(np.float32)
+            ids[a:b] = stream.push(raw.points[a:b], local, f if use_f else None, th)
             pool.add(ids[a:b], c)
             pool.close_all_but(stream.open_ids)
         elif b > a:
