@@ -6,6 +6,11 @@ Runs romo.labeling.pipeline.label_take with the default model (or --model; --unt
 freshly initialised networks of the default sizes, when no model is at hand) on a
 synthetic 73-marker take with ghosts, on 2 threads, and prints the time of the
 networks with their Sinkhorn and of the whole stage. Target: >= 2,000 frames/s.
+
+As a reference measured in the same run (the machines are shared and noisy), the
+same take goes through the shipped SOMA-like single-network model
+(romo/models/baseline_soma_like.pt: one net, single frame, no tracklets); the ratio
+says what RoMo's stages cost over one network of the body net's size.
 """
 from __future__ import annotations
 
@@ -21,7 +26,7 @@ import torch  # noqa: E402
 from romo import kernels  # noqa: E402
 from romo.bodies import default_template  # noqa: E402
 from romo.labeling.pipeline import LabelConfig, label_take, network_confidences  # noqa: E402
-from romo.labeling.model import LabelingModel, load_model  # noqa: E402
+from romo.labeling.model import DEFAULT_MODEL, LabelingModel, load_model  # noqa: E402
 from romo.synth.corrupt import CorruptionProfile  # noqa: E402
 from romo.synth.motion import Motion  # noqa: E402
 from romo.synth.takes import make_take  # noqa: E402
@@ -57,10 +62,17 @@ def main(argv=None):
     t0 = time.perf_counter()
     label_take(raw, model, cfg)
     t_all = time.perf_counter() - t0
+    reference = load_model(DEFAULT_MODEL.parent / "baseline_soma_like.pt")
+    single = LabelConfig(use_tracklets=False)
+    label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), reference, single)
+    t0 = time.perf_counter()
+    label_take(raw, reference, single)
+    t_ref = time.perf_counter() - t0
     ppf = len(raw.points) / raw.n_frames
     print(f"bench=label frames={frames} points_per_frame={ppf:.1f} nets={sizes} "
           f"network_and_sinkhorn_s={t_net:.3f} whole_stage_s={t_all:.3f} frames_per_s={frames / t_all:.0f} "
-          f"target=2000 met={'yes' if frames / t_all >= 2000 else 'no'}", flush=True)
+          f"target=2000 met={'yes' if frames / t_all >= 2000 else 'no'} "
+          f"reference_soma_like_frames_per_s={frames / t_ref:.0f} ratio_to_reference={t_ref / t_all:.3f}", flush=True)
 
 
 if __name__ == "__main__":
