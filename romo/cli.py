@@ -217,8 +217,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev_sub = ev.add_subparsers(dest="what", required=True)
     evt = ev_sub.add_parser("tracklets", help="tracklet purity on labeled C3D captures shuffled into raw clouds")
     evt.add_argument("files", nargs="+", help="labeled .c3d captures")
-    evt.add_argument("--window-s", type=float, default=1.0 / 60.0, help="edge window in seconds (default 1/60)")
-    evt.add_argument("--th-pos", type=float, default=0.04, help="position threshold in metres (default 0.04)")
+    from romo.labeling.tracklets import TrackletConfig  # defaults shown as the labeler uses them
+
+    evt.add_argument("--window-s", type=float, default=TrackletConfig.window_s, help="edge window in seconds (default 1/60)")
+    evt.add_argument("--th-pos", type=float, default=TrackletConfig.th_pos, help="position threshold in metres (default 0.06)")
     evt.add_argument("--seed", type=int, default=0)
     evt.set_defaults(func=_eval_tracklets)
     evl = ev_sub.add_parser("label", help="label F1 and accuracy on held-out synthetic takes, with ablations")

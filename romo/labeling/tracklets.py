@@ -26,12 +26,15 @@ class TrackletConfig:
     lam: metres per unit of 1 - cos in the edge weight.
     q: order of the L-q norm that pools confidences per tracklet (0: voting).
 
-    Defaults measured on the labeled real captures of ../shared/data/c3d/raw at 240 Hz
-    with positions only (see the issue notes): window 1/60 s, 4 cm.
+    Defaults measured with positions only on the labeled real captures of
+    ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s): purity
+    KneeltoProne01 / PronetoRun01 99.77 / 97.85 % at 4 cm, 99.95 / 98.10 % at 6 cm,
+    99.19 / 98.64 % at 8 cm; 6 cm also raised body F1 from 90.4 to 91.3 on 4
+    training-split synthetic takes (120 Hz) with the default model.
     """
 
     window_s: float = 1.0 / 60.0
-    th_pos: float = 0.04
+    th_pos: float = 0.06
     th_pos_hand: float = 0.01
     th_fet: float = 0.5
     lam: float = 0.05
