@@ -348,7 +348,7 @@ def test_hand_aligner_input_leaves_out_what_the_body_net_is_sure_of():
 def test_finger_points_are_tracked_with_their_own_threshold():
     # Finger marker 53 vanishes after frame 4; marker 54, 2 cm away, shows from frame 5.
     # Under the body's 4 cm they join one tracklet and 54 takes 53's label; with the
-    # labels' parts known, finger points are held to th_pos_hand (1 cm) and both come out right.
+    # labels' parts known, finger points are held to th_pos_hand (6 mm) and both come out right.
     from romo.labeling.pipeline import labels_from_confidences
 
     names = default_template().layout.names

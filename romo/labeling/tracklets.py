@@ -19,9 +19,12 @@ class TrackletConfig:
     th_pos_hand: metres, th_pos for the points a labeler sees as fingers (most of their
         confidence on hand labels; see pipeline.label_batches). Finger markers sit 1-2 cm
         apart, so at th_pos a tracklet steps onto the next finger when its own marker
-        is hidden: on 4 training-split takes the default model's finger points were 92 %
-        pure at 4 cm, 97 % at 1.5 cm, and hand F1 rose from 66.3 to 73.9 at 1 cm (body
-        F1 unchanged).
+        is hidden: on 4 training-split takes, with a first version of the default
+        model, finger points were 92 % pure at 4 cm and 97 % at 1.5 cm, and hand F1
+        rose from 66.3 to 73.9 at 1 cm (body F1 unchanged). With the final default
+        model: 76.3 at 1.5 cm, 77.8 at 1 cm, 78.7 at 0.6 cm, 78.8 without tracklets: the
+        hand nets' errors last over many frames, so pooling does not mend them and
+        every impure tracklet costs.
     th_fet: largest 1 - cos between two points' features (ignored without features).
     lam: metres per unit of 1 - cos in the edge weight.
     q: order of the L-q norm that pools confidences per tracklet (0: voting).
@@ -35,7 +38,7 @@ class TrackletConfig:
 
     window_s: float = 1.0 / 60.0
     th_pos: float = 0.06
-    th_pos_hand: float = 0.01
+    th_pos_hand: float = 0.006
     th_fet: float = 0.5
     lam: float = 0.05
     q: float = 1.0
