@@ -21,10 +21,10 @@ class TrackletConfig:
         apart, so at th_pos a tracklet steps onto the next finger when its own marker
         is hidden: on 4 training-split takes, with a first version of the default
         model, finger points were 92 % pure at 4 cm and 97 % at 1.5 cm, and hand F1
-        rose from 66.3 to 73.9 at 1 cm (body F1 unchanged). With the final default
-        model: 76.3 at 1.5 cm, 77.8 at 1 cm, 78.7 at 0.6 cm, 78.8 without tracklets: the
-        hand nets' errors last over many frames, so pooling does not mend them and
-        every impure tracklet costs.
+        rose from 66.3 to 73.9 at 1 cm (body F1 unchanged). With the shipped default
+        model: 72.7 at 6 cm, 77.1 at 1.5 cm, 79.1 at 1 cm, 79.9 at 0.6 cm, 80.4 without
+        tracklets: the hand nets' errors last over many frames, so pooling does not
+        mend them and every impure tracklet costs.
     th_fet: largest 1 - cos between two points' features (ignored without features).
     lam: metres per unit of 1 - cos in the edge weight.
     q: order of the L-q norm that pools confidences per tracklet (0: voting).
