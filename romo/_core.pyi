@@ -294,7 +294,7 @@ def tracklet_score_sums(ids: numpy.typing.ArrayLike, confidences: numpy.typing.A
     
     sums[t, l] = sum over the points p of tracklet t of c_pl^q (q > 0), or of
     [l is p's arg-max] (q = 0). Sums over batches of a take add up, so a take
-    can be pooled batch by batch (labels_from_score_sums then labels it).
+    can be pooled batch by batch (label_candidates and labels_from_candidates then label it).
     
     Args:
         ids: (P,) int tracklet id per point in [0, n_tracklets), -1 for none.

@@ -98,6 +98,28 @@ int64_t check_tracklet_ids(const py::array_t<int64_t, py::array::c_style>& ids, 
   return n_tr;
 }
 
+// Per-point confidences (P, L + 1), last column the dustbin: float32, finite and >= 0.
+py::array_t<float, py::array::c_style> check_confidences(const ArrayLike& conf_in, py::ssize_t P) {
+  check_shape(conf_in, "confidences", {P, -1}, "(P, L + 1) with P matching ids");
+  auto conf = as_float32(conf_in, "confidences");
+  const py::ssize_t n = P * conf.shape(1);
+  if (conf.shape(1) < 1) fail("confidences: expected L + 1 >= 1 columns (the last is the dustbin)");
+  const float* c = conf.data();
+  // Reductions that vectorise: NaN or inf anywhere makes `poison` NaN.
+  float poison = 0.f, lowest = 0.f;
+#pragma omp simd reduction(+ : poison) reduction(min : lowest)
+  for (py::ssize_t i = 0; i < n; ++i) {
+    poison += c[i] * 0.f;
+    lowest = std::min(lowest, c[i]);
+  }
+  if (!(poison == 0.f) || lowest < 0.f) fail("confidences: expected finite values >= 0 (probabilities)");
+  return conf;
+}
+
+void check_q(double q) {
+  if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+}
+
 py::array_t<int64_t, py::array::c_style> check_offsets_for(const ArrayLike& offsets, py::ssize_t P) {
   auto off = int64_array(offsets, "offsets");
   check_shape(off, "offsets", {-1}, "(T + 1,)");
@@ -235,23 +257,13 @@ Returns:
         const auto ids = int64_array(ids_in, "ids");
         check_shape(ids, "ids", {-1}, "(P,)");
         const py::ssize_t P = ids.shape(0);
-        check_shape(conf_in, "confidences", {P, -1}, "(P, L + 1) with P matching ids");
-        const auto conf = as_float32(conf_in, "confidences");
+        const auto conf = check_confidences(conf_in, P);
         const py::ssize_t L1 = conf.shape(1);
-        if (L1 < 1) fail("confidences: expected L + 1 >= 1 columns (the last is the dustbin)");
-        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+        check_q(q);
         const auto off = check_offsets_for(offsets, P);
         const int64_t T = off.shape(0) - 1;
         const float* c = conf.data();
         const int64_t* id = ids.data();
-        // Reductions that vectorise: NaN or inf anywhere makes `poison` NaN.
-        float poison = 0.f, lowest = 0.f;
-#pragma omp simd reduction(+ : poison) reduction(min : lowest)
-        for (py::ssize_t i = 0; i < P * L1; ++i) {
-          poison += c[i] * 0.f;
-          lowest = std::min(lowest, c[i]);
-        }
-        if (!(poison == 0.f) || lowest < 0.f) fail("confidences: expected finite values >= 0 (probabilities)");
         check_tracklet_ids(ids, off.data(), T, "ids");  // at most one point per frame, as build_tracklets makes them
         auto point_labels = empty<int32_t>({P});
         std::vector<int32_t> per_tracklet;
@@ -290,18 +302,14 @@ Returns:
         const auto ids = int64_array(ids_in, "ids");
         check_shape(ids, "ids", {-1}, "(P,)");
         const py::ssize_t P = ids.shape(0);
-        check_shape(conf_in, "confidences", {P, -1}, "(P, L + 1) with P matching ids");
-        const auto conf = as_float32(conf_in, "confidences");
+        const auto conf = check_confidences(conf_in, P);
         const py::ssize_t L1 = conf.shape(1);
-        if (L1 < 1) fail("confidences: expected L + 1 >= 1 columns (the last is the dustbin)");
-        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+        check_q(q);
         if (n_tracklets < 0) fail("n_tracklets: expected >= 0, got " + std::to_string(n_tracklets));
         for (py::ssize_t p = 0; p < P; ++p)
           if (ids.data()[p] < -1 || ids.data()[p] >= n_tracklets)
             fail("ids: expected -1 or an id in [0, n_tracklets = " + std::to_string(n_tracklets) + "), got " + std::to_string(ids.data()[p]));
         const float* c = conf.data();
-        for (py::ssize_t i = 0; i < P * L1; ++i)
-          if (!(c[i] >= 0.f) || !std::isfinite(c[i])) fail("confidences: expected finite values >= 0 (probabilities)");
         std::vector<double> sums;
         {
           py::gil_scoped_release release;
@@ -316,7 +324,7 @@ Returns:
 
 sums[t, l] = sum over the points p of tracklet t of c_pl^q (q > 0), or of
 [l is p's arg-max] (q = 0). Sums over batches of a take add up, so a take
-can be pooled batch by batch (labels_from_score_sums then labels it).
+can be pooled batch by batch (label_candidates and labels_from_candidates then label it).
 
 Args:
     ids: (P,) int tracklet id per point in [0, n_tracklets), -1 for none.
@@ -335,7 +343,7 @@ Returns:
         if (L1 < 1) fail("sums: expected L + 1 >= 1 columns (the last is the dustbin)");
         for (int64_t i = 0; i < n_tr * L1; ++i)
           if (!(sums.data()[i] >= 0) || !std::isfinite(sums.data()[i])) fail("sums: expected finite values >= 0");
-        if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+        check_q(q);
         if (max_candidates < 0) fail("max_candidates: expected >= 0 (0: all), got " + std::to_string(max_candidates));
         std::vector<int64_t> ptr;
         std::vector<int32_t> label;

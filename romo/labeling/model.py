@@ -61,8 +61,9 @@ class LabelingModel:
     Staged (RoMo): aligner, segmenter, body (53 labels) and hand (10 labels, both hands)
     are set and `whole` is None; hand_aligner (the hand frames' rotation) is set when the
     hand net was trained in self-centred hand frames (hand_frame "own"). Single network:
-    `whole` (73 labels) is set, with an optional aligner. configs: {name: training configuration dict}; info: free text
-    metadata (commands, split, timings) carried into the saved file.
+    `whole` (73 labels) is set, with an optional aligner. configs: {name: training
+    configuration dict}; info: free text metadata (commands, split, timings) carried
+    into the saved file.
     """
 
     marker_names: tuple[str, ...]

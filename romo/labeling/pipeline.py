@@ -238,7 +238,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
             R = _aligned_hand_frames(model, src, mask & ~clutter, centre, has)
             src = np.einsum("bji,bnj->bni", R, src - centre[:, None]).astype(np.float32)
             hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
-            hand_in.append(np.where(hm[..., None], hp, 0))
+            hand_in.append(hp)
         else:
             if hand_frame == "body":  # the hand net was trained on aligned clouds centred on themselves
                 R, t = np.broadcast_to(np.eye(3, dtype=np.float32), (B, 3, 3)), np.full((B, 3), np.nan, np.float32)
@@ -334,9 +334,13 @@ def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, n
     if feats.shape[0] != len(raw.points):
         raise ValueError(f"feats: expected {len(raw.points)} rows, got {feats.shape}")
     T, off = raw.n_frames, raw.offsets
-    batches = ((t0, min(T, t0 + config.batch_frames), conf[off[t0]:off[min(T, t0 + config.batch_frames)]],
-                feats[off[t0]:off[min(T, t0 + config.batch_frames)]]) for t0 in range(0, T, config.batch_frames))
-    return label_batches(raw, batches, names, config, parts)
+
+    def batches():
+        for t0 in range(0, T, config.batch_frames):
+            t1 = min(T, t0 + config.batch_frames)
+            yield t0, t1, conf[off[t0]:off[t1]], feats[off[t0]:off[t1]]
+
+    return label_batches(raw, batches(), names, config, parts)
 
 
 TOP_K = 8  # per-point confidences kept for the final labels (see label_batches)
