@@ -98,6 +98,13 @@ int64_t check_tracklet_ids(const py::array_t<int64_t, py::array::c_style>& ids, 
   return n_tr;
 }
 
+// Tracklet ids (P,) of a take's points, read as int64.
+py::array_t<int64_t, py::array::c_style> check_ids(const ArrayLike& ids_in) {
+  auto ids = int64_array(ids_in, "ids");
+  check_shape(ids, "ids", {-1}, "(P,)");
+  return ids;
+}
+
 // Per-point confidences (P, L + 1), last column the dustbin: float32, finite and >= 0.
 py::array_t<float, py::array::c_style> check_confidences(const ArrayLike& conf_in, py::ssize_t P) {
   check_shape(conf_in, "confidences", {P, -1}, "(P, L + 1) with P matching ids");
@@ -254,8 +261,7 @@ Returns:
   m.def(
       "tracklet_labels",
       [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& conf_in, double q) -> Pair {
-        const auto ids = int64_array(ids_in, "ids");
-        check_shape(ids, "ids", {-1}, "(P,)");
+        const auto ids = check_ids(ids_in);
         const py::ssize_t P = ids.shape(0);
         const auto conf = check_confidences(conf_in, P);
         const py::ssize_t L1 = conf.shape(1);
@@ -299,8 +305,7 @@ Returns:
   m.def(
       "tracklet_score_sums",
       [](const ArrayLike& ids_in, const ArrayLike& conf_in, double q, int64_t n_tracklets) -> py::array {
-        const auto ids = int64_array(ids_in, "ids");
-        check_shape(ids, "ids", {-1}, "(P,)");
+        const auto ids = check_ids(ids_in);
         const py::ssize_t P = ids.shape(0);
         const auto conf = check_confidences(conf_in, P);
         const py::ssize_t L1 = conf.shape(1);
@@ -383,8 +388,7 @@ Returns:
       "labels_from_candidates",
       [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& ptr_in, const ArrayLike& label_in,
          const ArrayLike& score_in, int64_t n_labels) -> Pair {
-        const auto ids = int64_array(ids_in, "ids");
-        check_shape(ids, "ids", {-1}, "(P,)");
+        const auto ids = check_ids(ids_in);
         const py::ssize_t P = ids.shape(0);
         const auto off = check_offsets_for(offsets, P);
         const int64_t T = off.shape(0) - 1;
