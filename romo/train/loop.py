@@ -62,6 +62,10 @@ class LabelerTrainConfig:
         "own" (their rotation, each hand centred on itself: for a model with a hand
         aligner) or "body" (the aligned body frame, each hand centred on itself); see hand_batch.
     hand_noise_deg: std of the hand frame's rotation error in the hand task, degrees.
+    body_finger_share: the share of finger points the body task's clouds keep (their
+        target: the dustbin). The default leaves a few in as segmentation errors; 1.0
+        gives the body net whole clouds, so that it sees the hands next to the wrist
+        and hand-back markers (the pipeline then routes every point to it).
     init_from: a `romo train` checkpoint of the same task and network size whose weights
         start this run (fine-tuning); None: random initialisation.
     """
@@ -80,6 +84,7 @@ class LabelerTrainConfig:
     hand_placement: float | None = None
     hand_frame: str = "wrist"
     hand_noise_deg: float = 3.0
+    body_finger_share: float = 0.02
     init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
@@ -106,6 +111,8 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         if not self.hand_noise_deg >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
+        if not 0 <= self.body_finger_share <= 1:
+            raise ValueError(f"LabelerTrainConfig.body_finger_share: expected a share in [0, 1], got {self.body_finger_share}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_placement: expected >= 0 metres or None, got {self.hand_placement}")
         if not self.align_noise_deg >= 0:
@@ -163,7 +170,7 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     if cfg.task == "aligner":  # the aligner sees the cloud as captured
         arrays = b.points, b.mask, b.root_rot
     elif cfg.task == "body":
-        arrays = body_batch(b, rng, cfg.align_noise_deg)
+        arrays = body_batch(b, rng, cfg.align_noise_deg, leak=cfg.body_finger_share)
     elif cfg.task == "hand":
         arrays = hand_batch(b, source.hand_rig, rng, noise_deg=cfg.hand_noise_deg, frame=cfg.hand_frame)
     elif cfg.task == "hand_aligner":
@@ -204,6 +211,11 @@ def save_checkpoint(path: pathlib.Path, model, opt, schedule, step: int, cfg: La
     torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": schedule.state_dict(), "step": step,
                 "config": dataclasses.asdict(cfg), "metrics": metrics}, tmp)
     os.replace(tmp, path)
+
+
+def saved_config(saved: dict) -> LabelerTrainConfig:
+    """The configuration a checkpoint saved, with the defaults of fields added since."""
+    return LabelerTrainConfig(**{k: v for k, v in saved.items() if k in LabelerTrainConfig.__dataclass_fields__})
 
 
 def build_model(cfg: LabelerTrainConfig):
@@ -267,7 +279,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     step, metrics = 0, {}
     if resume and ckpt.exists():
         state = torch.load(ckpt, weights_only=False)
-        if state["config"] != dataclasses.asdict(cfg):
+        if saved_config(state["config"]) != cfg:
             raise ValueError(f"{ckpt}: was made with another configuration; use a new output folder or --no-resume")
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
