@@ -363,3 +363,69 @@ def test_finger_points_are_tracked_with_their_own_threshold():
     assert labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels.tolist() == [53] * 5 + [54] * 5
     with pytest.raises(ValueError, match="parts"):
         labels_from_confidences(raw, conf, feats, names, cfg, parts[:5])
+
+
+class _CountingLabeler(OracleLabeler):
+    """An OracleLabeler that records how many valid points each call got."""
+
+    def scores(self, points, mask):
+        self.seen = getattr(self, "seen", 0) + int(mask.sum())
+        return super().scores(points, mask)
+
+
+class _MisroutingSegmenter(OracleSegmenter):
+    """The oracle segmenter, but sure that the right wrist and hand-back markers
+    (RIWR, ROWR, RIHAND, ROHAND) are right-hand points: the routing error at the wrist."""
+
+    def forward(self, points, mask):
+        out = super().forward(points, mask)
+        wrist = torch.isin(self.lookup(points), torch.tensor([25, 26, 27, 28]))
+        out[wrist] = torch.tensor([0.0, 0.0, 10.0, 0.0])
+        return out
+
+
+def test_a_body_net_trained_on_whole_clouds_sees_every_point_and_mends_wrist_routing():
+    import dataclasses
+
+    take = still_take(frames=6)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    base = oracle_model(take)
+    seg = _MisroutingSegmenter(base.segmenter.table.numpy(), base.segmenter.table_labels.numpy(), default_template().layout.parts)
+    wrist = np.isin(take.labels, [25, 26, 27, 28])
+    assert wrist.sum() >= 4 * 6 - 2  # the still take sees (nearly) all of them
+    cfg = LabelConfig(use_tracklets=False, use_features=False)
+    for sees_all in (False, True):
+        body = _CountingLabeler(base.body.table.numpy(), base.body.table_labels.numpy(), 53)
+        configs = {"body": {"body_finger_share": 1.0 if sees_all else 0.02}}
+        model = dataclasses.replace(base, segmenter=seg, body=body, configs=configs)
+        assert model.body_sees_fingers == sees_all
+        out = label_take(raw, model, cfg)
+        if sees_all:  # every point, fingers too; the body net's confidence stands alone
+            assert body.seen == len(raw.points)
+            np.testing.assert_array_equal(out.point_labels, take.labels)
+        else:  # the segmenter kept the wrist markers from the body net: they are lost, and
+            # with them the right hand's frame (fitted to them), so its fingers too
+            assert body.seen < len(raw.points) - wrist.sum() + 1
+            assert (out.point_labels[wrist] != take.labels[wrist]).all()
+            rest = ~wrist & (take.labels < 63)
+            np.testing.assert_array_equal(out.point_labels[rest], take.labels[rest])
+
+
+def test_body_routed_weights_share_out_the_body_dustbin():
+    from romo.labeling.pipeline import _body_routed_weights
+
+    rng = np.random.default_rng(3)
+    mask = np.array([[True, True, True, False], [True, False, False, False]])
+    prob = rng.dirichlet(np.ones(4), size=mask.shape).astype(np.float32)
+    weight = {"body": prob[..., 0] + prob[..., 3], "left": prob[..., 1], "right": prob[..., 2], "ghost": prob[..., 3]}
+    rows = rng.dirichlet(np.ones(54), size=4).astype(np.float32)
+    slot = np.array([[0, 1, 2, -1], [3, -1, -1, -1]])
+    out = _body_routed_weights(weight, rows, np.arange(4), slot, mask)
+    total = out["left"] + out["right"] + out["ghost"]
+    np.testing.assert_allclose(total[mask], rows[:, -1], rtol=1e-5)  # the dustbin, all of it, no more
+    np.testing.assert_allclose(out["left"][mask] / out["ghost"][mask], prob[..., 1][mask] / prob[..., 3][mask], rtol=1e-5)
+    assert (total[~mask] == 0).all()
+    # A point the segmenter puts all on the body: no share to give, nothing comes out (no NaN).
+    weight = {k: np.where(np.arange(4) == 0, 0.0, v).astype(np.float32) if k != "body" else v for k, v in weight.items()}
+    out = _body_routed_weights(weight, rows, np.arange(4), slot, mask)
+    assert np.isfinite(out["left"]).all() and out["left"][0, 0] == 0

@@ -24,6 +24,10 @@ def test_body_and_hand_batches_hold_what_each_net_labels(rng):
     pts, mask, labels = body_batch(fb, rng, noise_deg=0.0, leak=0.0)
     assert set(labels[mask].tolist()) <= set(range(53)) | {-1}
     assert (mask.sum(1) == ((fb.parts == 0) | (fb.parts == 3)).sum(1)).all()
+    # Whole clouds (body_finger_share 1): every point, the fingers as nulls.
+    pts, mask, labels = body_batch(fb, rng, noise_deg=0.0, leak=1.0)
+    assert (mask.sum(1) == fb.mask.sum(1)).all()
+    assert (labels[mask] == -1).sum() == ((fb.parts > 0) & fb.mask).sum()
     rig = HandRig.from_layout(t.layout)
     hp, hm, hl = hand_batch(fb, rig, rng, noise_deg=0.0, ghost_share=0.0, leak=0.0)
     assert len(hp) == 16 and set(hl[hm].tolist()) == set(range(10))

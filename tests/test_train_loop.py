@@ -26,6 +26,20 @@ def test_training_resumes_to_the_same_weights(shared_data, tmp_path):
         torch.testing.assert_close(resumed["model"][k], v, rtol=1e-5, atol=1e-6)
     with pytest.raises(ValueError, match="another configuration"):
         train_labeler(dataclasses.replace(TINY, lr=0.5), shared_data, tmp_path / "b", max_bodies=2)
+    # A checkpoint saved before a configuration field existed resumes with its default.
+    state = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)
+    del state["config"]["body_finger_share"]
+    state["step"] = 3
+    torch.save(state, tmp_path / "b" / "checkpoint.pt")
+    logs.clear()
+    train_labeler(TINY, shared_data, tmp_path / "b", max_bodies=2, log=logs.append)
+    assert any("resumed from step 3" in line for line in logs)
+
+
+@pytest.mark.parametrize("share", [-0.1, 1.5, float("nan")])
+def test_body_finger_share_is_a_share(share):
+    with pytest.raises(ValueError, match="body_finger_share"):
+        LabelerTrainConfig(body_finger_share=share)
 
 
 @pytest.mark.shared_data

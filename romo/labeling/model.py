@@ -94,6 +94,12 @@ class LabelingModel:
         return self.configs.get("hand", {}).get("hand_frame", "wrist")
 
     @property
+    def body_sees_fingers(self) -> bool:
+        """Whether the body net was trained on whole clouds (body_finger_share 1), fingers as
+        nulls: the pipeline then gives it every point (pipeline._segment_and_body)."""
+        return self.configs.get("body", {}).get("body_finger_share", 0.02) >= 1
+
+    @property
     def staged(self) -> bool:
         return self.whole is None
 

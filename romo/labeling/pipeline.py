@@ -160,18 +160,41 @@ def _aligned(model, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def _segment_and_body(model, aligned: np.ndarray, mask: np.ndarray, slot: np.ndarray, config: LabelConfig):
-    """Segmentation weights {"body", "left", "right"} (B, n) and the body net's run on the
-    points routed to it: (rows (V_b, 54), slots (V_b,) among the batch's valid points,
-    weights (V_b,), features (V_b, d)). slot (B, n): each valid point's index among them."""
+    """Segmentation weights {"body", "left", "right", "ghost"} (B, n) and the body net's run
+    on the points routed to it: (rows (V_b, 54), slots (V_b,) among the batch's valid
+    points, weights (V_b,), features (V_b, d)). slot (B, n): each valid point's index
+    among them.
+
+    A body net trained on whole clouds (model.body_sees_fingers) gets every point, and
+    its confidences stand alone (weights 1); the segmenter's weights then only split the
+    body dustbin between ghosts and hands (_body_routed_weights). Otherwise the body net
+    gets the points whose P(body) + P(ghost) ("body") is over config.route_threshold,
+    weighted by it."""
     import torch
 
     with torch.no_grad():
         prob = torch.softmax(model.segmenter(torch.from_numpy(aligned), torch.from_numpy(mask)), -1).numpy()
-    weight = {"body": prob[..., 0] + prob[..., 3], "left": prob[..., 1], "right": prob[..., 2]}
-    keep = mask & (weight["body"] > config.route_threshold)
-    bp, bm, bslot, bw = repack(aligned, keep, slot, weight["body"], fill=(0, -1, 0))
+    weight = {"body": prob[..., 0] + prob[..., 3], "left": prob[..., 1], "right": prob[..., 2], "ghost": prob[..., 3]}
+    if model.body_sees_fingers:
+        keep, bweight = mask, np.ones(mask.shape, np.float32)
+    else:
+        keep, bweight = mask & (weight["body"] > config.route_threshold), weight["body"]
+    bp, bm, bslot, bw = repack(aligned, keep, slot, bweight, fill=(0, -1, 0))
     rows, f = _part_confidences(model.body, bp, bm, config.sinkhorn_iters)
     return weight, (rows, bslot[bm], bw[bm], f)
+
+
+def _body_routed_weights(weight: dict, rows: np.ndarray, idx: np.ndarray, slot: np.ndarray, mask: np.ndarray) -> dict:
+    """Weights {"left", "right", "ghost"} (B, n) when the body net saw every point: its
+    dustbin confidence ("no body marker") shared out in the segmenter's proportions of
+    left hand, right hand and ghost. rows (V, 54): the body net's confidences of the
+    valid points idx (V,); slot (B, n) each valid point's index."""
+    not_body = np.zeros(int(mask.sum()), np.float32)
+    not_body[idx] = rows[:, -1]
+    not_body = np.where(mask, not_body[np.maximum(slot, 0)], 0)
+    rest = weight["left"] + weight["right"] + weight["ghost"]
+    share = not_body / np.maximum(rest, 1e-30)
+    return {k: share * weight[k] for k in ("left", "right", "ghost")}
 
 
 def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, aligned_flat: np.ndarray, n_frames: int,
@@ -222,7 +245,11 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     rows, idx, w, f = body_run
     w = w[:, None]
     conf[idx, :n_body] = w * rows[:, :-1]
-    conf[idx, L] = w[:, 0] * rows[:, -1]
+    if model.body_sees_fingers:  # the body dustbin is ghosts and hands: only the ghosts' share stays a ghost's
+        weight.update(_body_routed_weights(weight, rows, idx, slot, mask))
+        conf[:, L] = weight["ghost"][mask]  # every valid point, in batch order
+    else:
+        conf[idx, L] = w[:, 0] * rows[:, -1]
     feats[idx, :d_body] = f
     raw_flat = pts[mask]
 
