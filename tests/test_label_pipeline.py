@@ -298,6 +298,7 @@ def test_labeling_memory_stays_bounded_on_a_long_take():
 
 def test_point_confidence_is_that_of_the_final_label():
     from romo.labeling.pipeline import TOP_K, labels_from_confidences
+    from romo.labeling.sides import resolve_sides, side_pairs
 
     take = still_take(frames=12)
     raw = RawTake(take.points, take.offsets, take.rate)
@@ -305,11 +306,18 @@ def test_point_confidence_is_that_of_the_final_label():
     rng = np.random.default_rng(3)
     conf = rng.dirichlet(np.full(N + 1, 0.05), len(raw.points)).astype(np.float32)
     feats = np.zeros((len(raw.points), 1), np.float32)
-    for cfg in (LabelConfig(batch_frames=5, use_tracklets=False), LabelConfig(batch_frames=5, use_features=False)):
-        out = labels_from_confidences(raw, conf, feats, default_template().layout.names, cfg)
+    names = default_template().layout.names
+    frame = np.repeat(np.arange(raw.n_frames), np.diff(raw.offsets))
+    # the thumb-side test works frame by frame: the confidences it leaves are those reported
+    sided = resolve_sides(conf, raw.points, frame, raw.n_frames, side_pairs(names))
+    assert (sided != conf).any()
+    for cfg, given in ((LabelConfig(batch_frames=5, use_tracklets=False, resolve_sides=False), conf),
+                       (LabelConfig(batch_frames=5, use_features=False, resolve_sides=False), conf),
+                       (LabelConfig(batch_frames=5, use_features=False), sided)):
+        out = labels_from_confidences(raw, conf, feats, names, cfg)
         real = out.point_labels >= 0
-        exact = conf[np.arange(len(conf)), np.where(real, out.point_labels, N)]
-        rank = (conf[:, :N] > exact[:, None]).sum(1)
+        exact = given[np.arange(len(conf)), np.where(real, out.point_labels, N)]
+        rank = (given[:, :N] > exact[:, None]).sum(1)
         inside = ~real | (rank < TOP_K)
         np.testing.assert_array_equal(out.point_confidence[inside], exact[inside])
         assert (out.point_confidence[~inside] == 0).all() and (exact[~inside] <= 1 / (TOP_K + 1)).all()

@@ -23,6 +23,7 @@ ABLATIONS = {
     "without the feature term (lambda=0)": dataclasses.replace(_FULL, use_features=False),
     "q=0 (voting)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=0.0)),
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
+    "without the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=False),
 }
 BASELINE = {"SOMA-like: one net, no align/segment, single frame": dataclasses.replace(_FULL, use_tracklets=False)}
 

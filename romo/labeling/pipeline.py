@@ -8,11 +8,14 @@
    the segmenter's P(hand)-weighted mean) or, in models without one, from the body net's
    wrist and hand-back markers (hands.py); the hand net labels each hand's points in it
    (10 labels + dustbin; the left hand mirrored);
-5. tracklets from positions and features (C++), carried from batch to batch, L-q
+5. the wrist and hand-back pairs' mass split by which of the two is on the thumb side
+   of the fingers the hand net found (sides.py);
+6. tracklets from positions and features (C++), carried from batch to batch, L-q
    pooled labels with per-frame conflicts resolved (C++) at the end of the take,
    labeled markers out (label_batches: bounded memory on long takes).
 
 A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
+Step 5 is part of the labeling stage (label_batches), so it works on any confidences.
 """
 from __future__ import annotations
 
@@ -23,6 +26,7 @@ import numpy as np
 from romo import kernels
 from romo.kernels import centre_frames, repack
 from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, to_hand_frame
+from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
 from romo.labeling.tracklets import ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
 
@@ -37,6 +41,9 @@ class LabelConfig:
         this (soft routing, see _staged_batch); 0.5 and over routes each point to at most one.
     hand_min_confidence, hand_max_rms: how the hand frames pick wrist markers from the
         body net and reject bad fits (metres), see _hand_frames.
+    resolve_sides: split the mass each point gives a wrist or hand-back pair (IWR/OWR,
+        IHAND/OHAND) between its two labels by the thumb-side test on the fingers the
+        hand nets found (romo.labeling.sides), before the tracklets.
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
@@ -46,6 +53,7 @@ class LabelConfig:
     route_threshold: float = 0.05
     hand_min_confidence: float = 0.2
     hand_max_rms: float = 0.03
+    resolve_sides: bool = True
     refine_alignment: bool = False
     refine_min_confidence: float = 0.5
     use_tracklets: bool = True
@@ -71,28 +79,13 @@ def _part_confidences(net, pts: np.ndarray, mask: np.ndarray, iters: int):
     return _sinkhorn_rows(scores, float(net.dustbin.detach()), iters, counts), f.numpy()[mask]
 
 
-def _most_confident_points(rows: np.ndarray, frame: np.ndarray, points: np.ndarray, labels, n_frames: int,
-                           min_confidence: float) -> np.ndarray:
-    """(n_frames, M, 3): for each of the M labels, the point of each frame with its highest
-    confidence, where that reaches min_confidence (NaN elsewhere).
-    rows (V, L + 1) confidences, frame (V,) frame of each point, points (V, 3)."""
-    out = np.full((n_frames, len(labels), 3), np.nan, np.float32)
-    for j, m in enumerate(labels):
-        c = rows[:, m]
-        best = np.full(n_frames, -1.0)
-        np.maximum.at(best, frame, c)
-        hit = (c >= min_confidence) & (c == best[frame])
-        out[frame[hit], j] = points[hit]
-    return out
-
-
 def _hand_frames(body_rows: np.ndarray, body_frame: np.ndarray, body_pts: np.ndarray, n_frames: int,
                  rig: HandRig, side: str, min_confidence: float = 0.2, max_rms: float = 0.03):
     """Hand frames (R, t, fitted) per frame of a batch from the body net's confidences:
     each wrist marker is the body point of its frame with its highest confidence (when at
     least min_confidence). A fit whose weighted RMS residual exceeds max_rms metres (a
     wrong pick) is dropped, and the frame borrows a neighbour's rotation."""
-    wrist = _most_confident_points(body_rows, body_frame, body_pts, rig.wrist_index[side], n_frames, min_confidence)
+    wrist = most_confident_points(body_rows, body_frame, body_pts, rig.wrist_index[side], n_frames, min_confidence)
     if side == "left":
         wrist = wrist @ MIRROR.T
     return fill_missing_frames(*fit_hand_frames(wrist, rig, max_rms=max_rms))
@@ -205,7 +198,7 @@ def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, ali
     to their rest positions. Identity where fewer than 3 are found or the fit's RMS
     exceeds 3 cm. rows: the body net's confidences of the points at `slots` among the
     batch's valid points (frame, aligned_flat: per valid point)."""
-    found = _most_confident_points(rows, frame[slots], aligned_flat[slots], model.waist_index, n_frames,
+    found = most_confident_points(rows, frame[slots], aligned_flat[slots], model.waist_index, n_frames,
                                    config.refine_min_confidence)
     R, _, ok = rigid_fit(found, model.waist_rest, np.ones(len(model.waist_index)), 3, 0.03)
     return R, ok
@@ -381,6 +374,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     with more than half its label confidence on hand labels is tracked with
     config.tracklets.th_pos_hand instead of th_pos (None: th_pos for every point).
 
+    With config.resolve_sides, each batch's confidences first go through
+    sides.resolve_sides (the pairs of `names` it knows; none: unchanged).
+
     Tracklets carry across batches (TrackletStream) and their L-q sums add up
     (ScorePool); the labels are resolved once the take is over. Between batches only
     the tracklet ids (P,), each point's TOP_K most confident labels with their
@@ -396,6 +392,7 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     if parts is not None and np.shape(parts) != (N,):
         raise ValueError(f"parts: expected shape ({N},), got {np.shape(parts)}")
     hand_labels = None if parts is None else np.nonzero(np.asarray(parts) > 0)[0]
+    pairs = side_pairs(names)
     q = config.tracklets.q
     k = min(TOP_K, N)
     top_labels = np.zeros((P, k), np.int16)
@@ -412,12 +409,14 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             raise ValueError(f"batch of frames {t0}..{t1}: expected frames from {done} and confidences of shape "
                              f"({b - a}, {N + 1}), got {c.shape}")
         done = t1
+        local = off[t0:t1 + 1] - a
+        if config.resolve_sides and len(pairs) and b > a:
+            c = resolve_sides(c, raw.points[a:b], np.repeat(np.arange(t1 - t0), np.diff(local)), t1 - t0, pairs)
         if b > a:
             best = np.argpartition(-c[:, :N], k - 1, axis=1)[:, :k] if k < N else np.broadcast_to(np.arange(N), (b - a, N))
             top_labels[a:b] = best
             top_conf[a:b] = np.take_along_axis(c, best, 1)
             dustbin[a:b] = c[:, N]
-        local = off[t0:t1 + 1] - a
         if stream is not None:
             use_f = config.use_features and f is not None
             th = None
