@@ -437,3 +437,32 @@ def test_body_routed_weights_share_out_the_body_dustbin():
     weight = {k: np.where(np.arange(4) == 0, 0.0, v).astype(np.float32) if k != "body" else v for k, v in weight.items()}
     out = _body_routed_weights(weight, rows, np.arange(4), slot, mask)
     assert np.isfinite(out["left"]).all() and out["left"][0, 0] == 0
+
+
+def test_hand_centre_is_the_fingers_not_the_far_points_given_a_little_weight():
+    from romo.labeling.pipeline import _hand_centres, _weighted_median
+
+    rng = np.random.default_rng(5)
+    fingers = rng.normal(0, 0.03, (2, 16, 3)).astype(np.float32) + np.float32([0.4, 0.1, 0.2])
+    far = rng.uniform(-0.8, 0.8, (2, 6, 3)).astype(np.float32)  # body points given P(hand) 0.2
+    src = np.concatenate([fingers, far, np.zeros((2, 2, 3), np.float32)], 1)
+    weight = np.concatenate([np.full((2, 16), 0.9), np.full((2, 6), 0.2), np.ones((2, 2))], 1)
+    mask = np.ones((2, 24), bool)
+    mask[:, 22:] = False  # padding, weight or not, counts for nothing
+    mask[1] = False  # no point: no centre
+    centre, has = _hand_centres(src, mask, weight)
+    assert has.tolist() == [True, False]
+    truth = fingers[0].mean(0)
+    w = weight[0, :22, None]
+    assert np.linalg.norm((w * src[0, :22]).sum(0) / w.sum() - truth) > 0.02  # what the plain weighted mean gives
+    assert np.linalg.norm(centre[0] - truth) < 0.01
+    # The weighted median against a direct one: the smallest value whose cumulative weight reaches half.
+    x = rng.normal(size=(3, 9, 3)).astype(np.float32)
+    wm = rng.uniform(0, 1, (3, 9)).astype(np.float32)
+    wm[0, :4] = 0
+    got = _weighted_median(x, wm)
+    for b in range(3):
+        for a in range(3):
+            order = np.argsort(x[b, :, a])
+            cw = np.cumsum(wm[b, order])
+            assert got[b, a] == x[b, order[np.searchsorted(cw, 0.5 * wm[b].sum())], a]

@@ -97,13 +97,42 @@ HAND_RADIUS = 0.17  # metres around a hand's centre that its aligner sees (hand_
 SURE_OTHER = 0.5
 
 
+HAND_CENTRE_RADIUS = 0.14  # metres: the thumb markers lie 10 cm from the fingers' centroid at rest
+HAND_CENTRE_STEPS = 3
+
+
+def _weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Per row and coordinate, the weighted median of x (B, n, 3) with weights w (B, n) >= 0
+    (rows of zero weight give the first point's value)."""
+    out = np.empty((len(x), 3), np.float32)
+    half = 0.5 * w.sum(1)
+    for axis in range(3):
+        order = np.argsort(np.where(w > 0, x[..., axis], np.inf), axis=1)
+        cw = np.cumsum(np.take_along_axis(w, order, 1), axis=1)
+        pick = np.minimum((cw < half[:, None]).sum(1), x.shape[1] - 1)
+        out[:, axis] = np.take_along_axis(x[..., axis], np.take_along_axis(order, pick[:, None], 1), 1)[:, 0]
+    return out
+
+
 def _hand_centres(src: np.ndarray, mask: np.ndarray, weight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Each frame's hand centre (B, 3): the mean of its points weighted by the segmenter's
-    P(this hand) (B, n), and whether the frame has any weight (B,)."""
-    w = np.where(mask, weight, 0.0)
-    total = w.sum(1)
-    centre = (w[..., None] * src).sum(1) / np.maximum(total, 1e-12)[:, None]
-    return centre.astype(np.float32), total > 0
+    """Each frame's hand centre (B, 3) from its points src (B, n, 3) weighted by the
+    segmenter's P(this hand) (B, n), and whether the frame has any weight (B,).
+
+    The weighted mean of all points would be pulled by every far point the segmenter
+    gives a little of this hand (measured: 6 cm off on a training-split take whose
+    fingers it segmented well, and the hand aligner then off by a median 70 deg). So the
+    centre starts at the weighted median and moves HAND_CENTRE_STEPS times to the
+    weighted mean of the points within HAND_CENTRE_RADIUS of it (mean shift), which
+    approximates the fingers' centroid the hand aligner and hand net were trained on."""
+    w = np.where(mask, weight, 0.0).astype(np.float32)
+    has = w.sum(1) > 0
+    centre = _weighted_median(src, w)
+    for _ in range(HAND_CENTRE_STEPS):
+        near = w * (np.linalg.norm(src - centre[:, None], axis=-1) < HAND_CENTRE_RADIUS)
+        total = near.sum(1)
+        moved = (near[..., None] * src).sum(1) / np.maximum(total, 1e-12)[:, None]
+        centre = np.where((total > 0)[:, None], moved, centre).astype(np.float32)
+    return centre, has
 
 
 def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.ndarray, has: np.ndarray) -> np.ndarray:
