@@ -466,3 +466,28 @@ def test_hand_centre_is_the_fingers_not_the_far_points_given_a_little_weight():
             order = np.argsort(x[b, :, a])
             cw = np.cumsum(wm[b, order])
             assert got[b, a] == x[b, order[np.searchsorted(cw, 0.5 * wm[b].sum())], a]
+
+
+def test_a_hand_nets_dustbin_share_goes_back_to_the_body_nets_answer():
+    from romo.labeling.pipeline import _mix_hand_part
+
+    rng = np.random.default_rng(8)
+    body_rows = rng.dirichlet(np.ones(54), 5).astype(np.float32)
+    hand_rows = rng.dirichlet(np.ones(11), 3).astype(np.float32)
+    idx, w = np.array([0, 2, 3]), np.array([0.6, 0.2, 1.0], np.float32)
+    conf = np.zeros((5, 74), np.float32)
+    conf[:, :53], conf[:, 73] = 0.5 * body_rows[:, :-1], 0.5 * body_rows[:, -1]  # P(body) 0.5
+    before = conf.copy()
+    _mix_hand_part(conf, idx, w, hand_rows, body_rows, first=63)
+    for j, i in enumerate(idx):
+        np.testing.assert_allclose(conf[i, 63:73], w[j] * hand_rows[j, :-1], rtol=1e-6)
+        back = w[j] * hand_rows[j, -1]
+        np.testing.assert_allclose(conf[i, :53], (0.5 + back) * body_rows[i, :-1], rtol=1e-5)
+        np.testing.assert_allclose(conf[i, 73], (0.5 + back) * body_rows[i, -1], rtol=1e-5)
+        np.testing.assert_allclose(conf[i].sum(), 0.5 + w[j], rtol=1e-5)  # no mass made or lost
+    np.testing.assert_array_equal(conf[[1, 4]], before[[1, 4]])
+    # Without the body net's own answer (it saw every point): the share is dropped.
+    conf = before.copy()
+    _mix_hand_part(conf, idx, w, hand_rows, None, first=53)
+    np.testing.assert_array_equal(conf[:, :53], before[:, :53])
+    np.testing.assert_allclose(conf[idx, 53:63], w[:, None] * hand_rows[:, :-1], rtol=1e-6)

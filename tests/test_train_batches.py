@@ -48,6 +48,15 @@ def test_self_centred_hand_batches_and_hand_aligner_batches(rng):
     hp, hm, hl = hand_batch(fb, rig, rng, noise_deg=0.0, ghost_share=0.0, leak=0.0, frame="own", centre_noise=0.0)
     rest = t.layout.rest_positions[rig.finger_index["right"]]
     np.testing.assert_allclose(hp[hm], (rest - rest.mean(0))[hl[hm]], atol=1e-4)
+    # With the hand's wrist and hand-back markers kept (as nulls): the same fingers at the
+    # same places (those markers do not move the centre), 4 more points per hand.
+    seed = rng.integers(1 << 30)
+    kw = dict(noise_deg=0.0, ghost_share=0.0, leak=0.0, frame="own", centre_noise=0.0)
+    hp0, hm0, hl0 = hand_batch(fb, rig, np.random.default_rng(seed), **kw)
+    hp1, hm1, hl1 = hand_batch(fb, rig, np.random.default_rng(seed), wrist_share=1.0, **kw)
+    assert (hm1.sum(1) == hm0.sum(1) + 4).all() and ((hl1 == -1) & hm1).sum(1).tolist() == [4] * 16
+    fingers1 = hp1[hm1 & (hl1 >= 0)]
+    np.testing.assert_allclose(fingers1, hp0[hm0], atol=1e-6)
     # The hand aligner's samples: the points near each hand, centred on its fingers,
     # and the rotation that takes them to the rest hand frame.
     ap, am, R = hand_align_batch(fb, rig, rng, radius=0.17, centre_noise=0.0, other_keep=1.0)

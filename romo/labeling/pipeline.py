@@ -242,7 +242,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     over config.route_threshold, and its confidences are the mixture
     P(label) = sum over parts of P(part) P(label | part). The body net's dustbin stands
     for ghosts (it is trained with them); a hand net's dustbin only says "not a finger of
-    this hand", so it adds nothing. Points on the wrist and the back of the hand, where
+    this hand", so its share goes back to the body net's answer (_mix_hand_part). Points on the wrist and the back of the hand, where
     body and hand meet, are thus labeled by both nets rather than lost to one.
     """
     B = len(pts)
@@ -274,6 +274,8 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
         conf[idx, L] = w[:, 0] * rows[:, -1]
     feats[idx, :d_body] = f
     raw_flat = pts[mask]
+    body_rows = np.zeros((V, n_body + 1), np.float32)  # the body net's own confidences, by slot
+    body_rows[idx] = rows
 
     hand_in, hand_mask, hand_slot, hand_weight = [], [], [], []
     hand_frame = model.hand_frame
@@ -315,10 +317,28 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
         for k in (0, 1):
             sel = side == k
             first = n_body + k * n_finger
-            conf[idx[sel], first:first + n_finger] = w[sel] * rows[sel, :-1]
+            _mix_hand_part(conf, idx[sel], w[sel, 0], rows[sel], body_rows if not model.body_sees_fingers else None, first)
             feats[idx[sel], d_body + k * d_hand:d_body + (k + 1) * d_hand] = f[sel]
     total = conf.sum(1, keepdims=True)
     return conf / np.maximum(total, 1e-12), feats
+
+
+def _mix_hand_part(conf: np.ndarray, idx: np.ndarray, weight: np.ndarray, hand_rows: np.ndarray,
+                   body_rows: np.ndarray | None, first: int) -> None:
+    """Adds one hand's share to the mixture conf (V, L + 1), in place: the points idx (H,)
+    with P(this hand) weight (H,) and the hand net's confidences hand_rows (H, F + 1)
+    give weight x P(finger) to the F finger columns from `first`. The hand net's
+    dustbin says "not a finger of this hand", so its share weight x P(dustbin) goes
+    back to the body part, spread as the body net's own confidences body_rows (V, 54)
+    (labels and its ghost dustbin; zero for a point the body net did not see).
+    body_rows None: the share is dropped (a body net that saw every point already
+    weighs its own labels alone)."""
+    F = hand_rows.shape[1] - 1
+    conf[idx, first:first + F] = weight[:, None] * hand_rows[:, :-1]
+    if body_rows is not None:
+        back = (weight * hand_rows[:, -1])[:, None] * body_rows[idx]
+        conf[idx, :body_rows.shape[1] - 1] += back[:, :-1]
+        conf[idx, -1] += back[:, -1]
 
 
 def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):

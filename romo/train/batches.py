@@ -118,13 +118,18 @@ def hand_align_batch(fb: FrameBatch, rig, rng: np.random.Generator, radius: floa
 
 def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float = 3.0, ghost_share: float = 0.5,
                ghost_radius: float = 0.04, leak: float = 0.01, frame: str = "wrist", body_noise_deg: float = 10.0,
-               centre_noise: float = 0.01):
+               centre_noise: float = 0.01, wrist_share: float = 0.0):
     """The hand net's input, two samples per frame (left mirrored, then right): a hand's
     finger points, plus a share of the ghosts whose nearest marker point is of that hand
     (within ghost_radius metres) and a share `leak` of other points within 15 cm, in the hand frame
     fitted to the true wrist markers with a rotation error of std noise_deg. Frames where
     fewer than 3 wrist markers are seen keep no points. Returns (points, mask, labels)
     with labels 0..F-1 in finger order, -1 otherwise.
+
+    wrist_share: the probability that each of the hand's own wrist and hand-back
+    markers (IWR, OWR, IHAND, OHAND) is kept, as a null (the segmenter sends many of
+    them to the hand nets); they do not move the hand's centre ("own"). Frames "wrist" and
+    "own" only.
 
     frame="own": the hand frame's rotation (with its error of std noise_deg, as a hand
     aligner leaves it), but each cloud centred on the mean of its kept points (moved by
@@ -174,6 +179,9 @@ def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float =
         if frame == "own":
             own = np.where(keep[..., None], local, 0).sum(1) / np.maximum(keep.sum(1), 1)[:, None]
             local = (local - (own + rng.normal(0, centre_noise, own.shape))[:, None]).astype(np.float32)
+        if wrist_share > 0:  # drawn only then: batches without it stay as they were
+            wrist = np.isin(fb.labels, rig.wrist_index[side]) & (rng.random((B, n)) < wrist_share)
+            keep |= fb.mask & ok[:, None] & wrist
         first = rig.finger_index[side][0]
         labels = np.where(fb.parts == part, fb.labels - first, -1)
         outs.append((np.where(keep[..., None], local, 0), keep, labels))

@@ -62,6 +62,8 @@ class LabelerTrainConfig:
         "own" (their rotation, each hand centred on itself: for a model with a hand
         aligner) or "body" (the aligned body frame, each hand centred on itself); see hand_batch.
     hand_noise_deg: std of the hand frame's rotation error in the hand task, degrees.
+    hand_wrist_share: the hand task's probability of keeping each of the hand's wrist and
+        hand-back markers in its cloud, as a null (see hand_batch's wrist_share).
     body_finger_share: the share of finger points the body task's clouds keep (their
         target: the dustbin). The default leaves a few in as segmentation errors; 1.0
         gives the body net whole clouds, so that it sees the hands next to the wrist
@@ -85,6 +87,7 @@ class LabelerTrainConfig:
     hand_frame: str = "wrist"
     hand_noise_deg: float = 3.0
     body_finger_share: float = 0.02
+    hand_wrist_share: float = 0.0
     init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
@@ -111,6 +114,8 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         if not self.hand_noise_deg >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
+        if not 0 <= self.hand_wrist_share <= 1:
+            raise ValueError(f"LabelerTrainConfig.hand_wrist_share: expected a share in [0, 1], got {self.hand_wrist_share}")
         if not 0 <= self.body_finger_share <= 1:
             raise ValueError(f"LabelerTrainConfig.body_finger_share: expected a share in [0, 1], got {self.body_finger_share}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
@@ -172,7 +177,8 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     elif cfg.task == "body":
         arrays = body_batch(b, rng, cfg.align_noise_deg, leak=cfg.body_finger_share)
     elif cfg.task == "hand":
-        arrays = hand_batch(b, source.hand_rig, rng, noise_deg=cfg.hand_noise_deg, frame=cfg.hand_frame)
+        arrays = hand_batch(b, source.hand_rig, rng, noise_deg=cfg.hand_noise_deg, frame=cfg.hand_frame,
+                            wrist_share=cfg.hand_wrist_share)
     elif cfg.task == "hand_aligner":
         arrays = hand_align_batch(b, source.hand_rig, rng)
     else:
