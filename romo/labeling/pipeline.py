@@ -103,7 +103,7 @@ HAND_CENTRE_STEPS = 3
 
 def _weighted_median(x: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Per row and coordinate, the weighted median of x (B, n, 3) with weights w (B, n) >= 0
-    (rows of zero weight give the first point's value)."""
+    (a row of zero weight gives one of its values, which callers must not use)."""
     out = np.empty((len(x), 3), np.float32)
     half = 0.5 * w.sum(1)
     for axis in range(3):
@@ -228,7 +228,7 @@ def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, ali
     exceeds 3 cm. rows: the body net's confidences of the points at `slots` among the
     batch's valid points (frame, aligned_flat: per valid point)."""
     found = most_confident_points(rows, frame[slots], aligned_flat[slots], model.waist_index, n_frames,
-                                   config.refine_min_confidence)
+                                  config.refine_min_confidence)
     R, _, ok = rigid_fit(found, model.waist_rest, np.ones(len(model.waist_index)), 3, 0.03)
     return R, ok
 
@@ -242,8 +242,9 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
     over config.route_threshold, and its confidences are the mixture
     P(label) = sum over parts of P(part) P(label | part). The body net's dustbin stands
     for ghosts (it is trained with them); a hand net's dustbin only says "not a finger of
-    this hand", so its share goes back to the body net's answer (_mix_hand_part). Points on the wrist and the back of the hand, where
-    body and hand meet, are thus labeled by both nets rather than lost to one.
+    this hand", so its share goes back to the body net's answer (_mix_hand_part).
+    Points on the wrist and the back of the hand, where body and hand meet, are thus
+    labeled by both nets rather than lost to one.
     """
     B = len(pts)
     aligned = _aligned(model, pts, mask)

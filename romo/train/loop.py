@@ -114,10 +114,9 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         if not self.hand_noise_deg >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
-        if not 0 <= self.hand_wrist_share <= 1:
-            raise ValueError(f"LabelerTrainConfig.hand_wrist_share: expected a share in [0, 1], got {self.hand_wrist_share}")
-        if not 0 <= self.body_finger_share <= 1:
-            raise ValueError(f"LabelerTrainConfig.body_finger_share: expected a share in [0, 1], got {self.body_finger_share}")
+        for name in ("body_finger_share", "hand_wrist_share"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"LabelerTrainConfig.{name}: expected a share in [0, 1], got {getattr(self, name)}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_placement: expected >= 0 metres or None, got {self.hand_placement}")
         if not self.align_noise_deg >= 0:
