@@ -1,8 +1,8 @@
 """`romo eval label`: label accuracy on held-out synthetic takes, with ablations.
 
-The networks run once per take; every ablation of the tracklet stage then works on
-the same confidences and features (labels_from_confidences), so the rows differ by
-that stage alone. The SOMA-like baseline (one net over whole, unaligned clouds,
+The networks run once per take; every ablation of the stages after them (thumb-side
+test, tracklets, labels) then works on the same confidences and features
+(labels_from_confidences), so the rows differ by those stages alone. The SOMA-like baseline (one net over whole, unaligned clouds,
 single frame) is a separate model, evaluated on the same takes.
 """
 from __future__ import annotations

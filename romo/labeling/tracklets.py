@@ -21,7 +21,7 @@ class TrackletConfig:
         apart, so at th_pos a tracklet steps onto the next finger when its own marker
         is hidden: on 4 training-split takes, with a first version of the default
         model, finger points were 92 % pure at 4 cm and 97 % at 1.5 cm, and hand F1
-        rose from 66.3 to 73.9 at 1 cm (body F1 unchanged). With the shipped default
+        rose from 66.3 to 73.9 at 1 cm (body F1 unchanged). With the second default
         model: 72.7 at 6 cm, 77.1 at 1.5 cm, 79.1 at 1 cm, 79.9 at 0.6 cm, 80.4 without
         tracklets: the hand nets' errors last over many frames, so pooling does not
         mend them and every impure tracklet costs.
@@ -33,7 +33,7 @@ class TrackletConfig:
     ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s): purity
     KneeltoProne01 / PronetoRun01 99.77 / 97.85 % at 4 cm, 99.95 / 98.10 % at 6 cm,
     99.19 / 98.64 % at 8 cm; 6 cm also raised body F1 from 90.4 to 91.3 on 4
-    training-split synthetic takes (120 Hz) with the default model.
+    training-split synthetic takes (120 Hz) with the second default model.
     """
 
     window_s: float = 1.0 / 60.0
