@@ -1,8 +1,10 @@
 """`romo eval label`: label accuracy on held-out synthetic takes, with ablations.
 
-The networks run once per take; every ablation of the stages after them (thumb-side
-test, tracklets, labels) then works on the same confidences and features
-(labels_from_confidences), so the rows differ by those stages alone. The SOMA-like baseline (one net over whole, unaligned clouds,
+The networks run once per take and network configuration (LabelConfig.network_stages);
+the ablations of the stages after them (thumb-side test, tracklets, labels) work on
+the same confidences and features (labels_from_confidences), so those rows differ
+by those stages alone. The row without steady hand rotations changes a network
+stage, so it costs one more pass. The SOMA-like baseline (one net over whole, unaligned clouds,
 single frame) is a separate model, evaluated on the same takes.
 """
 from __future__ import annotations
@@ -24,6 +26,7 @@ ABLATIONS = {
     "q=0 (voting)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=0.0)),
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
     "without the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=False),
+    "without steady hand rotations": dataclasses.replace(_FULL, hand_steady_s=0.0),
 }
 BASELINE = {"SOMA-like: one net, no align/segment, single frame": dataclasses.replace(_FULL, use_tracklets=False)}
 
@@ -38,8 +41,12 @@ def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS) -> dict[str, di
     true = []
     for take in takes:
         raw = RawTake(take.points, take.offsets, take.rate)
-        conf, feats = network_confidences(model, raw, _FULL)
+        runs = {}
         for name, cfg in configs.items():
+            key = cfg.network_stages()
+            if key not in runs:
+                runs[key] = network_confidences(model, raw, cfg)
+            conf, feats = runs[key]
             pred[name].append(labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels)
         true.append(take.labels)
     t = np.concatenate(true)

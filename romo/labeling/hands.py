@@ -134,3 +134,40 @@ def to_hand_frame(points: np.ndarray, mask: np.ndarray, R: np.ndarray, t: np.nda
     local = np.einsum("bji,bnj->bni", R, points - np.where(own[:, None], mean, t)[:, None])
     local = local - np.where(own[:, None], 0, rig.centre)[:, None]
     return np.where(mask[..., None], local, 0).astype(np.float32)
+
+
+def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: float) -> np.ndarray:
+    """Rotations R (B, 3, 3) of consecutive frames with their gross errors replaced: each
+    valid one (valid (B,) bool) more than max_deg degrees from the medoid of the valid
+    rotations within `window` frames on either side (itself included) becomes that
+    medoid. The medoid is the window's rotation with the least sum of geodesic angles to
+    the others (the frame's own on a tie). Invalid rows are returned as they are; window 0 changes nothing.
+
+    Why: the hand aligner's error is mostly small with a tail of frames seen rolled by
+    45-180 deg, in which the hand net labels almost no finger right (on 8 training-split
+    takes, 8.6 % of the finger points lay in frames off by more than 45 deg, with 13 %
+    and 5 % of them right); such frames come singly or in short runs, so a neighbourhood
+    medoid recovers them while a hand turning smoothly stays within max_deg of its own."""
+    out = np.array(R, copy=True)
+    idx = np.nonzero(valid)[0]
+    if window <= 0 or len(idx) < 2:
+        return out
+    Rv = R[idx].astype(np.float64)
+    n, w = len(idx), 2 * window + 1
+    # Windows over the valid frames' own order: (n, w) positions, -1 outside [0, n).
+    pos = np.arange(n)[:, None] + np.arange(-window, window + 1)[None]
+    frame_of = idx[np.clip(pos, 0, n - 1)]
+    inside = (pos >= 0) & (pos < n) & (np.abs(frame_of - idx[:, None]) <= window)
+    win = Rv[np.clip(pos, 0, n - 1)]  # (n, w, 3, 3)
+    cos = (np.einsum("naij,nbij->nab", win, win) - 1) / 2
+    # The diagonal is zero by definition: computed, it is not, for matrices orthonormal to float32 only.
+    angle = np.where(np.eye(w, dtype=bool), 0.0, np.arccos(np.clip(cos, -1, 1)))  # (n, w, w) radians
+    cost = np.where(inside[:, None, :], angle, 0).sum(2)
+    cost = np.where(inside, cost, np.inf)
+    # The frame itself wins a tie (two rotations alone in a window tie, whatever they are).
+    best = np.where(cost[:, window] <= cost.min(1) + 1e-6, window, cost.argmin(1))
+    medoid = win[np.arange(n), best]
+    off = np.degrees(np.arccos(np.clip((np.einsum("nij,nij->n", Rv, medoid) - 1) / 2, -1, 1)))
+    replace = off > max_deg
+    out[idx[replace]] = medoid[replace].astype(out.dtype)
+    return out

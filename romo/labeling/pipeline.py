@@ -4,8 +4,9 @@
    it into the body's root frame;
 2. the segmenter gives each point P(body), P(left hand), P(right hand), P(ghost);
 3. the body net labels the body and ghost points (53 labels + dustbin, Sinkhorn in C++);
-4. each hand's frame comes from the hand aligner (the points around the hand, centred on
-   the segmenter's P(hand)-weighted mean) or, in models without one, from the body net's
+4. each hand's frame comes from the hand aligner (the points around the hand's centre, a
+   mean shift on the segmenter's P(hand); gross errors replaced from the neighbouring
+   frames by hands.steady_rotations) or, in models without one, from the body net's
    wrist and hand-back markers (hands.py); the hand net labels each hand's points in it
    (10 labels + dustbin; the left hand mirrored);
 5. the wrist and hand-back pairs' mass split by which of the two is on the thumb side
@@ -25,7 +26,8 @@ import numpy as np
 
 from romo import kernels
 from romo.kernels import centre_frames, repack
-from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, to_hand_frame
+from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
+                                 to_hand_frame)
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
 from romo.labeling.tracklets import ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
@@ -44,6 +46,9 @@ class LabelConfig:
     resolve_sides: split the mass each point gives a wrist or hand-back pair (IWR/OWR,
         IHAND/OHAND) between its two labels by the thumb-side test on the fingers the
         hand nets found (romo.labeling.sides), before the tracklets.
+    hand_steady_s, hand_steady_deg: a hand aligner's rotation more than hand_steady_deg
+        degrees from the medoid of the hand's rotations within hand_steady_s seconds on
+        either side is replaced by that medoid (steady_rotations; hand_steady_s 0: off).
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
@@ -54,12 +59,38 @@ class LabelConfig:
     hand_min_confidence: float = 0.2
     hand_max_rms: float = 0.03
     resolve_sides: bool = True
+    hand_steady_s: float = 0.125
+    hand_steady_deg: float = 40.0
     refine_alignment: bool = False
     refine_min_confidence: float = 0.5
     use_tracklets: bool = True
     use_features: bool = True
     sinkhorn_iters: int = 20
     tracklets: TrackletConfig = field(default_factory=TrackletConfig)
+
+    def __post_init__(self):
+        checks = {
+            "batch_frames": (self.batch_frames, "an int >= 1", isinstance(self.batch_frames, (int, np.integer))
+                             and self.batch_frames >= 1),
+            "sinkhorn_iters": (self.sinkhorn_iters, "an int >= 1", isinstance(self.sinkhorn_iters, (int, np.integer))
+                               and self.sinkhorn_iters >= 1),
+            "route_threshold": (self.route_threshold, "in [0, 1)", 0 <= self.route_threshold < 1),
+            "hand_min_confidence": (self.hand_min_confidence, "in [0, 1]", 0 <= self.hand_min_confidence <= 1),
+            "refine_min_confidence": (self.refine_min_confidence, "in [0, 1]", 0 <= self.refine_min_confidence <= 1),
+            "hand_max_rms": (self.hand_max_rms, "> 0 metres", self.hand_max_rms > 0),
+            "hand_steady_s": (self.hand_steady_s, ">= 0 seconds", 0 <= self.hand_steady_s < np.inf),
+            "hand_steady_deg": (self.hand_steady_deg, "in [0, 180] degrees", 0 <= self.hand_steady_deg <= 180),
+        }
+        for name, (value, expected, ok) in checks.items():
+            if not ok:
+                raise ValueError(f"LabelConfig.{name}: expected {expected}, got {value!r}")
+
+    def network_stages(self) -> tuple:
+        """The fields the networks' stages read (network_batches); configurations equal
+        here give the same confidences and features."""
+        return (self.batch_frames, self.route_threshold, self.hand_min_confidence, self.hand_max_rms,
+                self.hand_steady_s, self.hand_steady_deg, self.refine_alignment, self.refine_min_confidence,
+                self.sinkhorn_iters)
 
 
 def _sinkhorn_rows(scores, dustbin: float, iters: int, counts: np.ndarray) -> np.ndarray:
@@ -135,10 +166,12 @@ def _hand_centres(src: np.ndarray, mask: np.ndarray, weight: np.ndarray) -> tupl
     return centre, has
 
 
-def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.ndarray, has: np.ndarray) -> np.ndarray:
+def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.ndarray,
+                         has: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The hand aligner's rotation per frame (B, 3, 3) from the valid points (mask (B, n))
-    within HAND_RADIUS of the hand centre (B, 3) (identity where `has` is False); src:
-    centred frames (B, n, 3), mirrored for a left hand."""
+    within HAND_RADIUS of the hand centre (B, 3), and the frames it saw any point in (B,)
+    (identity elsewhere, and where `has` is False); src: centred frames (B, n, 3),
+    mirrored for a left hand."""
     import torch
 
     from romo.nets.align import rotation
@@ -151,7 +184,7 @@ def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.nd
         hp, hm = repack(local[rows].astype(np.float32), keep[rows])
         with torch.no_grad():
             R[rows] = rotation(model.hand_aligner(torch.from_numpy(hp), torch.from_numpy(hm))).numpy()
-    return R
+    return R, rows
 
 
 def _sure_other(rows: np.ndarray, idx: np.ndarray, weight: np.ndarray, wrist: np.ndarray, slot: np.ndarray,
@@ -233,10 +266,11 @@ def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, ali
     return R, ok
 
 
-def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):
+def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float):
     """RoMo's stages on one padded batch of centred frames: align, segment, body net, hand
     frames, hand net. Returns per valid point (in batch order) the confidences over the
-    73 labels + dustbin and the features [body | left hand | right hand].
+    73 labels + dustbin and the features [body | left hand | right hand]. rate: frames
+    per second (the hand rotations' steadiness window, see steady_rotations).
 
     Routing is soft: a point goes to every part net whose segmentation probability is
     over config.route_threshold, and its confidences are the mixture
@@ -287,7 +321,8 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig)
             centre, has = _hand_centres(src, keep, weight[side])
             other_hand = weight["right" if side == "left" else "left"] >= SURE_OTHER
             clutter = _sure_other(rows, idx, w[:, 0], rig.wrist_index[side], slot, mask) | other_hand
-            R = _aligned_hand_frames(model, src, mask & ~clutter, centre, has)
+            R, seen = _aligned_hand_frames(model, src, mask & ~clutter, centre, has)
+            R = steady_rotations(R, seen, int(round(config.hand_steady_s * rate)), config.hand_steady_deg)
             src = np.einsum("bji,bnj->bni", R, src - centre[:, None]).astype(np.float32)
             hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
             hand_in.append(hp)
@@ -342,8 +377,8 @@ def _mix_hand_part(conf: np.ndarray, idx: np.ndarray, weight: np.ndarray, hand_r
         conf[idx, -1] += back[:, -1]
 
 
-def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig):
-    """One whole-cloud labeling net (optionally aligned first) on a padded batch."""
+def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float):
+    """One whole-cloud labeling net (optionally aligned first) on a padded batch (rate unused)."""
     return _part_confidences(model.whole, _aligned(model, pts, mask), mask, config.sinkhorn_iters)
 
 
@@ -363,7 +398,7 @@ def network_batches(model, raw: RawTake, config: LabelConfig):
             yield t0, t1, np.zeros((0, L1), np.float32), None
             continue
         pts, _ = centre_frames(pts, mask)
-        c, f = run(model, pts, mask, config)
+        c, f = run(model, pts, mask, config, raw.rate)
         yield t0, t1, c, f
 
 
