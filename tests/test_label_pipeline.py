@@ -236,7 +236,7 @@ def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_pat
     assert main(["eval", "label", "--model", str(tiny_model_file), "--baseline", str(whole), "--data", str(shared_data),
                  "--profiles", "production", "--takes", "1", "--frames", "40"]) == 0
     out = capsys.readouterr().out
-    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=0", "q=2", "thumb-side", "steady hand", "SOMA-like"):
+    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=0", "q=2", "thumb-side", "steady rotations", "SOMA-like"):
         assert row in out
     assert "body F1" in out and "hand F1" in out
 
@@ -250,7 +250,7 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     later_stages = [dataclasses.replace(full, use_tracklets=False), dataclasses.replace(full, resolve_sides=False),
                     dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, q=0.0))]
     assert all(c.network_stages() == full.network_stages() for c in later_stages)
-    for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
+    for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0}, {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
                    {"refine_alignment": True}, {"sinkhorn_iters": 5}):
         assert dataclasses.replace(full, **change).network_stages() != full.network_stages()
     take = still_take()
@@ -260,13 +260,15 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     monkeypatch.setattr(label_eval, "network_confidences", lambda m, raw, cfg: passes.append(cfg) or real(m, raw, cfg))
     out = label_eval.evaluate(model, [take, take], default_template().layout.parts)
     assert set(out) == set(label_eval.ABLATIONS)
-    assert [c.hand_steady_s for c in passes] == [full.hand_steady_s, 0.0] * 2  # two network configurations, two takes
+    # Two network configurations, two takes.
+    assert [(c.hand_steady_s, c.body_steady_s) for c in passes] == [(full.hand_steady_s, full.body_steady_s), (0.0, 0.0)] * 2
 
 
 def test_label_config_rejects_bad_values():
     for bad in ({"batch_frames": 0}, {"batch_frames": 2.5}, {"sinkhorn_iters": 0}, {"route_threshold": 1.0},
                 {"route_threshold": float("nan")}, {"hand_min_confidence": -0.1}, {"hand_max_rms": 0.0},
                 {"hand_steady_s": -0.1}, {"hand_steady_s": float("inf")}, {"hand_steady_deg": 181.0},
+                {"body_steady_s": -1.0}, {"body_steady_deg": -1.0},
                 {"refine_min_confidence": 2.0}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)

@@ -147,7 +147,8 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
     45-180 deg, in which the hand net labels almost no finger right (on 8 training-split
     takes, 8.6 % of the finger points lay in frames off by more than 45 deg, with 13 %
     and 5 % of them right); such frames come singly or in short runs, so a neighbourhood
-    medoid recovers them while a hand turning smoothly stays within max_deg of its own."""
+    medoid recovers them while a hand turning smoothly stays within max_deg of its own.
+    The pipeline treats the body aligner's rotations the same way."""
     out = np.array(R, copy=True)
     idx = np.nonzero(valid)[0]
     if window <= 0 or len(idx) < 2:

@@ -1,7 +1,7 @@
 """The labeling pipeline (RoMo Sec. 3), frame batch by frame batch:
 
-1. centre each frame on its mean; the aligner's rotation (projected onto SO(3)) turns
-   it into the body's root frame;
+1. centre each frame on its mean; the aligner's rotation (projected onto SO(3); gross
+   errors replaced from the neighbouring frames) turns it into the body's root frame;
 2. the segmenter gives each point P(body), P(left hand), P(right hand), P(ghost);
 3. the body net labels the body and ghost points (53 labels + dustbin, Sinkhorn in C++);
 4. each hand's frame comes from the hand aligner (the points around the hand's centre, a
@@ -48,7 +48,8 @@ class LabelConfig:
         hand nets found (romo.labeling.sides), before the tracklets.
     hand_steady_s, hand_steady_deg: a hand aligner's rotation more than hand_steady_deg
         degrees from the medoid of the hand's rotations within hand_steady_s seconds on
-        either side is replaced by that medoid (steady_rotations; hand_steady_s 0: off).
+        either side is replaced by that medoid (hands.steady_rotations; 0 s: off).
+    body_steady_s, body_steady_deg: the same for the body aligner's rotations.
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
@@ -61,6 +62,8 @@ class LabelConfig:
     resolve_sides: bool = True
     hand_steady_s: float = 0.125
     hand_steady_deg: float = 40.0
+    body_steady_s: float = 0.25
+    body_steady_deg: float = 45.0
     refine_alignment: bool = False
     refine_min_confidence: float = 0.5
     use_tracklets: bool = True
@@ -80,6 +83,8 @@ class LabelConfig:
             "hand_max_rms": (self.hand_max_rms, "> 0 metres", self.hand_max_rms > 0),
             "hand_steady_s": (self.hand_steady_s, ">= 0 seconds", 0 <= self.hand_steady_s < np.inf),
             "hand_steady_deg": (self.hand_steady_deg, "in [0, 180] degrees", 0 <= self.hand_steady_deg <= 180),
+            "body_steady_s": (self.body_steady_s, ">= 0 seconds", 0 <= self.body_steady_s < np.inf),
+            "body_steady_deg": (self.body_steady_deg, "in [0, 180] degrees", 0 <= self.body_steady_deg <= 180),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -89,8 +94,8 @@ class LabelConfig:
         """The fields the networks' stages read (network_batches); configurations equal
         here give the same confidences and features."""
         return (self.batch_frames, self.route_threshold, self.hand_min_confidence, self.hand_max_rms,
-                self.hand_steady_s, self.hand_steady_deg, self.refine_alignment, self.refine_min_confidence,
-                self.sinkhorn_iters)
+                self.hand_steady_s, self.hand_steady_deg, self.body_steady_s, self.body_steady_deg,
+                self.refine_alignment, self.refine_min_confidence, self.sinkhorn_iters)
 
 
 def _sinkhorn_rows(scores, dustbin: float, iters: int, counts: np.ndarray) -> np.ndarray:
@@ -200,18 +205,20 @@ def _sure_other(rows: np.ndarray, idx: np.ndarray, weight: np.ndarray, wrist: np
     return np.where(mask, sure[np.maximum(slot, 0)], False)
 
 
-def _aligned(model, pts: np.ndarray, mask: np.ndarray) -> np.ndarray:
+def _aligned(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float) -> np.ndarray:
     """Centred frames (B, n, 3) turned by the inverse of the aligner's rotation (projected
-    onto SO(3)); unchanged when the model has no aligner."""
+    onto SO(3)), with its gross errors replaced from the neighbouring frames
+    (steady_rotations, config.body_steady_s at `rate` Hz); unchanged when the model has no aligner."""
     if model.aligner is None:
         return pts
     import torch
 
     from romo.nets.align import rotation
 
-    x, m = torch.from_numpy(pts), torch.from_numpy(mask)
     with torch.no_grad():
-        return np.ascontiguousarray((torch.einsum("bji,bnj->bni", rotation(model.aligner(x, m)), x) * m[..., None]).numpy())
+        R = rotation(model.aligner(torch.from_numpy(pts), torch.from_numpy(mask))).numpy()
+    R = steady_rotations(R, mask.any(1), int(round(config.body_steady_s * rate)), config.body_steady_deg)
+    return np.ascontiguousarray(np.einsum("bji,bnj->bni", R, pts).astype(np.float32) * mask[..., None])
 
 
 def _segment_and_body(model, aligned: np.ndarray, mask: np.ndarray, slot: np.ndarray, config: LabelConfig):
@@ -281,7 +288,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     labeled by both nets rather than lost to one.
     """
     B = len(pts)
-    aligned = _aligned(model, pts, mask)
+    aligned = _aligned(model, pts, mask, config, rate)
     frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
     slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1  # index of each valid point among the V
     weight, body_run = _segment_and_body(model, aligned, mask, slot, config)
@@ -378,8 +385,8 @@ def _mix_hand_part(conf: np.ndarray, idx: np.ndarray, weight: np.ndarray, hand_r
 
 
 def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float):
-    """One whole-cloud labeling net (optionally aligned first) on a padded batch (rate unused)."""
-    return _part_confidences(model.whole, _aligned(model, pts, mask), mask, config.sinkhorn_iters)
+    """One whole-cloud labeling net (optionally aligned first) on a padded batch."""
+    return _part_confidences(model.whole, _aligned(model, pts, mask, config, rate), mask, config.sinkhorn_iters)
 
 
 def network_batches(model, raw: RawTake, config: LabelConfig):
