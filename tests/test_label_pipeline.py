@@ -268,7 +268,8 @@ def test_label_config_rejects_bad_values():
     for bad in ({"batch_frames": 0}, {"batch_frames": 2.5}, {"sinkhorn_iters": 0}, {"route_threshold": 1.0},
                 {"route_threshold": float("nan")}, {"hand_min_confidence": -0.1}, {"hand_max_rms": 0.0},
                 {"hand_steady_s": -0.1}, {"hand_steady_s": float("inf")}, {"hand_steady_deg": 181.0},
-                {"body_steady_s": -1.0}, {"body_steady_deg": -1.0},
+                {"body_steady_s": -1.0}, {"body_steady_deg": -1.0}, {"dustbin_weight": 0.0},
+                {"dustbin_weight": float("nan")},
                 {"refine_min_confidence": 2.0}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)
@@ -327,6 +328,25 @@ def test_labeling_memory_stays_bounded_on_a_long_take():
     assert out.point_labels.shape == (T * n,) and (out.point_labels >= 0).mean() > 0.5
     # Kept per point: labels, ids, top-K labels and confidences, markers out: about 90 bytes.
     assert peak < 0.6 * whole_bytes, (peak, whole_bytes)
+
+
+@pytest.mark.parametrize("use_tracklets", [True, False])
+def test_dustbin_weight_decides_between_a_label_and_the_dustbin(use_tracklets):
+    from romo.labeling.pipeline import labels_from_confidences
+
+    # One point per frame standing still (one tracklet), label 2 at 0.3 against a dustbin of 0.5.
+    names = ("A", "B", "C", "D")
+    T = 6
+    raw = RawTake(np.zeros((T, 3), np.float32), np.arange(T + 1, dtype=np.int64), 120.0)
+    conf = np.tile(np.array([[0.1, 0.05, 0.3, 0.05, 0.5]], np.float32), (T, 1))
+    given = conf.copy()
+    feats = np.zeros((T, 1), np.float32)
+    for weight, label, confidence in ((1.0, -1, 0.5), (0.7, -1, 0.5), (0.5, 2, 0.3), (0.1, 2, 0.3)):
+        cfg = LabelConfig(dustbin_weight=weight, use_tracklets=use_tracklets, use_features=False)
+        out = labels_from_confidences(raw, conf, feats, names, cfg)
+        assert (out.point_labels == label).all(), weight
+        np.testing.assert_allclose(out.point_confidence, confidence)  # a ghost reports its own dustbin confidence
+    np.testing.assert_array_equal(conf, given)  # the caller's confidences are not touched
 
 
 def test_point_confidence_is_that_of_the_final_label():

@@ -43,6 +43,10 @@ class LabelConfig:
         this (soft routing, see _staged_batch); 0.5 and over routes each point to at most one.
     hand_min_confidence, hand_max_rms: how the hand frames pick wrist markers from the
         body net and reject bad fits (metres), see _hand_frames.
+    dustbin_weight: the dustbin's weight against the labels where points and tracklets
+        take their labels: a label must score over dustbin_weight x the dustbin score
+        (per point, or pooled over a tracklet); 1: as the networks give it. The reported
+        confidence of a ghost stays its dustbin confidence.
     resolve_sides: split the mass each point gives a wrist or hand-back pair (IWR/OWR,
         IHAND/OHAND) between its two labels by the thumb-side test on the fingers the
         hand nets found (romo.labeling.sides), before the tracklets.
@@ -60,6 +64,7 @@ class LabelConfig:
     hand_min_confidence: float = 0.2
     hand_max_rms: float = 0.03
     resolve_sides: bool = True
+    dustbin_weight: float = 0.5
     hand_steady_s: float = 0.125
     hand_steady_deg: float = 40.0
     body_steady_s: float = 0.25
@@ -85,6 +90,7 @@ class LabelConfig:
             "hand_steady_deg": (self.hand_steady_deg, "in [0, 180] degrees", 0 <= self.hand_steady_deg <= 180),
             "body_steady_s": (self.body_steady_s, ">= 0 seconds", 0 <= self.body_steady_s < np.inf),
             "body_steady_deg": (self.body_steady_deg, "in [0, 180] degrees", 0 <= self.body_steady_deg <= 180),
+            "dustbin_weight": (self.dustbin_weight, "> 0", 0 < self.dustbin_weight < np.inf),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -467,7 +473,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     config.tracklets.th_pos_hand instead of th_pos (None: th_pos for every point).
 
     With config.resolve_sides, each batch's confidences first go through
-    sides.resolve_sides (the pairs of `names` it knows; none: unchanged).
+    sides.resolve_sides (the pairs of `names` it knows; none: unchanged); then their
+    dustbin column is weighted by config.dustbin_weight for the label decisions below.
 
     Tracklets carry across batches (TrackletStream) and their L-q sums add up
     (ScorePool); the labels are resolved once the take is over. Between batches only
@@ -509,6 +516,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             top_labels[a:b] = best
             top_conf[a:b] = np.take_along_axis(c, best, 1)
             dustbin[a:b] = c[:, N]
+            if config.dustbin_weight != 1.0:  # a new array: the caller's confidences stay as they are
+                c = np.concatenate([c[:, :N], config.dustbin_weight * c[:, N:]], 1)
         if stream is not None:
             use_f = config.use_features and f is not None
             th = None
