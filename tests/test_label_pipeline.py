@@ -236,7 +236,7 @@ def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_pat
     assert main(["eval", "label", "--model", str(tiny_model_file), "--baseline", str(whole), "--data", str(shared_data),
                  "--profiles", "production", "--takes", "1", "--frames", "40"]) == 0
     out = capsys.readouterr().out
-    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=0", "q=2", "thumb-side", "steady rotations", "SOMA-like"):
+    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=1", "q=2", "thumb-side", "steady rotations", "SOMA-like"):
         assert row in out
     assert "body F1" in out and "hand F1" in out
 
@@ -248,7 +248,7 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
 
     full = LabelConfig()
     later_stages = [dataclasses.replace(full, use_tracklets=False), dataclasses.replace(full, resolve_sides=False),
-                    dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, q=0.0))]
+                    dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, q=1.0))]
     assert all(c.network_stages() == full.network_stages() for c in later_stages)
     for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0}, {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
                    {"refine_alignment": True}, {"sinkhorn_iters": 5}):
@@ -347,6 +347,22 @@ def test_dustbin_weight_decides_between_a_label_and_the_dustbin(use_tracklets):
         assert (out.point_labels == label).all(), weight
         np.testing.assert_allclose(out.point_confidence, confidence)  # a ghost reports its own dustbin confidence
     np.testing.assert_array_equal(conf, given)  # the caller's confidences are not touched
+
+
+@pytest.mark.parametrize("q", [0.0, 1.0, 2.0])
+def test_single_frame_conflicts_go_by_confidence_for_every_q(q):
+    import dataclasses
+
+    from romo.labeling.pipeline import labels_from_confidences
+
+    # Two points of one frame both want label 0; the surer one (listed second) gets it,
+    # the other its next label.
+    raw = RawTake(np.array([[0, 0, 0], [1, 0, 0]], np.float32), np.array([0, 2]), 120.0)
+    conf = np.array([[0.6, 0.3, 0.1], [0.9, 0.05, 0.05]], np.float32)
+    cfg = LabelConfig(use_tracklets=False, dustbin_weight=1.0)
+    cfg = dataclasses.replace(cfg, tracklets=dataclasses.replace(cfg.tracklets, q=q))
+    out = labels_from_confidences(raw, conf, np.zeros((2, 1), np.float32), ("A", "B"), cfg)
+    np.testing.assert_array_equal(out.point_labels, [1, 0])
 
 
 def test_point_confidence_is_that_of_the_final_label():

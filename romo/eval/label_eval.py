@@ -20,10 +20,10 @@ from romo.takes import RawTake
 
 _FULL = LabelConfig()
 ABLATIONS = {
-    "full (tracklets, features, q=1)": _FULL,
+    "full (tracklets, features, q=0)": _FULL,
     "without tracklets (single frame)": dataclasses.replace(_FULL, use_tracklets=False),
     "without the feature term (lambda=0)": dataclasses.replace(_FULL, use_features=False),
-    "q=0 (voting)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=0.0)),
+    "q=1": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=1.0)),
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
     "without the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=False),
     "without steady rotations (aligners)": dataclasses.replace(_FULL, hand_steady_s=0.0, body_steady_s=0.0),

@@ -484,7 +484,7 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     reported confidence is that of its final label when the label is among its TOP_K
     (always so when the confidence is over 1 / (TOP_K + 1), since a row sums to at
     most 1), else 0. Without tracklets (config.use_tracklets False) each frame's
-    conflicts are resolved within its batch.
+    conflicts are resolved within its batch, by confidence (for any q).
     """
     T, P, N = raw.n_frames, len(raw.points), len(names)
     off = raw.offsets
@@ -528,7 +528,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             pool.add(ids[a:b], c)
             pool.close_all_but(stream.open_ids)
         elif b > a:
-            labels[a:b] = kernels.tracklet_labels(np.arange(b - a, dtype=np.int64), local, c, q)[0]
+            # Each point alone: every q > 0 scores a label by its confidence, while votes
+            # (q = 0) would all be 1 and leave the frame's conflicts to point order.
+            labels[a:b] = kernels.tracklet_labels(np.arange(b - a, dtype=np.int64), local, c, q if q > 0 else 1.0)[0]
     if done != T:
         raise ValueError(f"batches ended at frame {done} of {T}")
     if stream is not None:

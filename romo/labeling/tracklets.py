@@ -27,7 +27,12 @@ class TrackletConfig:
         mend them and every impure tracklet costs.
     th_fet: largest 1 - cos between two points' features (ignored without features).
     lam: metres per unit of 1 - cos in the edge weight.
-    q: order of the L-q norm that pools confidences per tracklet (0: voting).
+    q: order of the L-q norm that pools confidences per tracklet (0: voting, each member
+        one vote for its arg-max, the dustbin included). Voting is the default: on 16
+        training-split synthetic takes with the third default model (dustbin weight 0.5,
+        steady rotations), body / hand F1 were 92.92 / 86.41 at q = 0, 92.09 / 86.25 at
+        0.5, 92.06 / 86.23 at 1 and 92.07 / 86.14 at 2. A wrong member's confidence can
+        outweigh several right ones at q >= 1; a vote cannot.
 
     Defaults measured with positions only on the labeled real captures of
     ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s): purity
@@ -41,7 +46,7 @@ class TrackletConfig:
     th_pos_hand: float = 0.006
     th_fet: float = 0.5
     lam: float = 0.05
-    q: float = 1.0
+    q: float = 0.0
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
