@@ -24,7 +24,10 @@ class TrackletConfig:
         rose from 66.3 to 73.9 at 1 cm (body F1 unchanged). With the second default
         model: 72.7 at 6 cm, 77.1 at 1.5 cm, 79.1 at 1 cm, 79.9 at 0.6 cm, 80.4 without
         tracklets: the hand nets' errors last over many frames, so pooling does not
-        mend them and every impure tracklet costs.
+        mend them and every impure tracklet costs. With the third (16 takes, voting):
+        85.34 at 1.2 cm, 86.41 at 6 mm, 86.86 at 4 mm, 86.91 at 3 mm, 86.94 at 2 mm,
+        86.88 without tracklets; 3 mm, where a moving finger's tracklet seldom spans
+        more than the edge window, is the default.
     th_fet: largest 1 - cos between two points' features (ignored without features).
     lam: metres per unit of 1 - cos in the edge weight.
     q: order of the L-q norm that pools confidences per tracklet (0: voting, each member
@@ -43,7 +46,7 @@ class TrackletConfig:
 
     window_s: float = 1.0 / 60.0
     th_pos: float = 0.06
-    th_pos_hand: float = 0.006
+    th_pos_hand: float = 0.003
     th_fet: float = 0.5
     lam: float = 0.05
     q: float = 0.0
