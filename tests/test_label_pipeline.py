@@ -250,7 +250,8 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     later_stages = [dataclasses.replace(full, use_tracklets=False), dataclasses.replace(full, resolve_sides=False),
                     dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, q=1.0))]
     assert all(c.network_stages() == full.network_stages() for c in later_stages)
-    for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0}, {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
+    for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0},
+                   {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
                    {"refine_alignment": True}, {"sinkhorn_iters": 5}):
         assert dataclasses.replace(full, **change).network_stages() != full.network_stages()
     take = still_take()

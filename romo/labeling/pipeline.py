@@ -60,7 +60,7 @@ class LabelConfig:
     """
 
     batch_frames: int = 256
-    route_threshold: float = 0.05
+    route_threshold: float = 0.2
     hand_min_confidence: float = 0.2
     hand_max_rms: float = 0.03
     resolve_sides: bool = True
