@@ -141,7 +141,8 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
     valid one (valid (B,) bool) more than max_deg degrees from the medoid of the valid
     rotations within `window` frames on either side (itself included) becomes that
     medoid. The medoid is the window's rotation with the least sum of geodesic angles to
-    the others (the frame's own on a tie). Invalid rows are returned as they are; window 0 changes nothing.
+    the others (the frame's own on a tie). Invalid rows are returned as they are; window
+    0 changes nothing.
 
     Why: the hand aligner's error is mostly small with a tail of frames seen rolled by
     45-180 deg, in which the hand net labels almost no finger right (on 8 training-split
@@ -155,7 +156,8 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
         return out
     Rv = R[idx].astype(np.float64)
     n, w = len(idx), 2 * window + 1
-    # Windows over the valid frames' own order: (n, w) positions, -1 outside [0, n).
+    # Each valid frame's window among the valid frames, (n, w): those within `window`
+    # frames of it in time are at most `window` places away in that order.
     pos = np.arange(n)[:, None] + np.arange(-window, window + 1)[None]
     frame_of = idx[np.clip(pos, 0, n - 1)]
     inside = (pos >= 0) & (pos < n) & (np.abs(frame_of - idx[:, None]) <= window)

@@ -283,7 +283,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     """RoMo's stages on one padded batch of centred frames: align, segment, body net, hand
     frames, hand net. Returns per valid point (in batch order) the confidences over the
     73 labels + dustbin and the features [body | left hand | right hand]. rate: frames
-    per second (the hand rotations' steadiness window, see steady_rotations).
+    per second (the steady rotations' windows, see hands.steady_rotations).
 
     Routing is soft: a point goes to every part net whose segmentation probability is
     over config.route_threshold, and its confidences are the mixture
