@@ -162,7 +162,8 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
     frame_of = idx[np.clip(pos, 0, n - 1)]
     inside = (pos >= 0) & (pos < n) & (np.abs(frame_of - idx[:, None]) <= window)
     win = Rv[np.clip(pos, 0, n - 1)]  # (n, w, 3, 3)
-    cos = (np.einsum("naij,nbij->nab", win, win) - 1) / 2
+    flat = win.reshape(n, w, 9)
+    cos = (flat @ flat.transpose(0, 2, 1) - 1) / 2  # trace(A^T B) = <A, B>
     # The diagonal is zero by definition: computed, it is not, for matrices orthonormal to float32 only.
     angle = np.where(np.eye(w, dtype=bool), 0.0, np.arccos(np.clip(cos, -1, 1)))  # (n, w, w) radians
     cost = np.where(inside[:, None, :], angle, 0).sum(2)
