@@ -126,6 +126,48 @@ def test_staged_pipeline_with_a_hand_aligner_recovers_the_truth():
     assert (out.point_labels[right] != take.labels[right]).mean() > 0.5
 
 
+class RollingHandAligner(OracleHandAligner):
+    """The oracle, but the right hand seen rolled by 180 deg (about the hand's x axis) in
+    the given frames of each batch."""
+
+    def __init__(self, R_left, R_right, rolled_frames):
+        super().__init__(R_left, R_right)
+        self.rolled = list(rolled_frames)
+
+    def forward(self, points, mask):
+        R = super().forward(points, mask).clone()
+        if self.calls % 2 == 0:  # the right hand
+            R[self.rolled] = R[self.rolled] @ torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=R.dtype))
+        return R
+
+
+def test_steady_hand_rotations_mend_frames_the_hand_aligner_sees_rolled():
+    import dataclasses
+
+    from romo.labeling.hands import MIRROR, fit_hand_frames
+
+    take = still_take(frames=20)
+    assert take.rate * LabelConfig().hand_steady_s >= 10  # the window spans the wrong frames' neighbours
+    model = oracle_model(take)
+    first = take.points[take.offsets[0]:take.offsets[1]] - take.points[take.offsets[0]:take.offsets[1]].mean(0)
+    lab = take.labels[take.offsets[0]:take.offsets[1]]
+    R = {}
+    for side in ("left", "right"):
+        pts = first @ MIRROR.T if side == "left" else first
+        R[side] = fit_hand_frames(np.stack([pts[lab == m][0] for m in model.rig.wrist_index[side]])[None], model.rig)[0][0]
+    model = dataclasses.replace(model, hand_aligner=RollingHandAligner(R["left"], R["right"], [5, 12]),
+                                configs={"hand": {"hand_frame": "own"}})
+    raw = RawTake(take.points, take.offsets, take.rate)
+    frame = np.repeat(np.arange(take.n_frames), np.diff(take.offsets))
+    rolled_right = (take.labels >= 63) & np.isin(frame, [5, 12])
+    steady = label_take(raw, model, LabelConfig(batch_frames=20, use_tracklets=False))
+    np.testing.assert_array_equal(steady.point_labels, take.labels)
+    unsteady = label_take(raw, model, LabelConfig(batch_frames=20, use_tracklets=False, hand_steady_s=0.0))
+    assert (unsteady.point_labels[rolled_right] != take.labels[rolled_right]).mean() > 0.5
+    np.testing.assert_array_equal(unsteady.point_labels[~rolled_right & (take.labels >= 63)],
+                                  take.labels[~rolled_right & (take.labels >= 63)])
+
+
 def test_a_hand_aligner_needs_a_hand_net_in_its_frames():
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
     import dataclasses
