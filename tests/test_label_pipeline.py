@@ -96,24 +96,29 @@ class OracleHandAligner(torch.nn.Module):
         return self.R[(self.calls - 1) % 2].expand(len(points), 3, 3)
 
 
+def _true_hand_rotations(take, rig) -> dict:
+    """{"left", "right"}: each hand frame's rotation (3, 3) in the still take's first frame,
+    centred (the left hand mirrored), fitted to its true wrist and hand-back markers."""
+    from romo.labeling.hands import MIRROR, fit_hand_frames
+
+    first = take.points[take.offsets[0]:take.offsets[1]] - take.points[take.offsets[0]:take.offsets[1]].mean(0)
+    lab = take.labels[take.offsets[0]:take.offsets[1]]
+    R = {}
+    for side in ("left", "right"):
+        pts = first @ MIRROR.T if side == "left" else first
+        R[side] = fit_hand_frames(np.stack([pts[lab == m][0] for m in rig.wrist_index[side]])[None], rig)[0][0]
+    return R
+
+
 def test_staged_pipeline_with_a_hand_aligner_recovers_the_truth():
     # Hand frames from a (oracle) hand aligner about the segmented hand's own centre:
     # the hand net's table holds the rest fingers about their centroid (no finger is
     # occluded in the still take), so only right rotations, centres and mirroring label them.
     import dataclasses
 
-    from romo.labeling.hands import MIRROR, fit_hand_frames
-
     take = still_take(frames=20)
     model = oracle_model(take)
-    rig = model.rig
-    first = take.points[take.offsets[0]:take.offsets[1]] - take.points[take.offsets[0]:take.offsets[1]].mean(0)
-    lab = take.labels[take.offsets[0]:take.offsets[1]]
-    R = {}
-    for side in ("left", "right"):
-        pts = first @ MIRROR.T if side == "left" else first
-        wrist = np.stack([pts[lab == m][0] for m in rig.wrist_index[side]])[None]
-        R[side] = fit_hand_frames(wrist, rig)[0][0]
+    R = _true_hand_rotations(take, model.rig)
     configs = {"hand": {"hand_frame": "own"}}
     model = dataclasses.replace(model, hand_aligner=OracleHandAligner(R["left"], R["right"]), configs=configs)
     out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(batch_frames=8, use_features=False))
@@ -144,17 +149,10 @@ class RollingHandAligner(OracleHandAligner):
 def test_steady_hand_rotations_mend_frames_the_hand_aligner_sees_rolled():
     import dataclasses
 
-    from romo.labeling.hands import MIRROR, fit_hand_frames
-
     take = still_take(frames=20)
     assert take.rate * LabelConfig().hand_steady_s >= 10  # the window spans the wrong frames' neighbours
     model = oracle_model(take)
-    first = take.points[take.offsets[0]:take.offsets[1]] - take.points[take.offsets[0]:take.offsets[1]].mean(0)
-    lab = take.labels[take.offsets[0]:take.offsets[1]]
-    R = {}
-    for side in ("left", "right"):
-        pts = first @ MIRROR.T if side == "left" else first
-        R[side] = fit_hand_frames(np.stack([pts[lab == m][0] for m in model.rig.wrist_index[side]])[None], model.rig)[0][0]
+    R = _true_hand_rotations(take, model.rig)
     model = dataclasses.replace(model, hand_aligner=RollingHandAligner(R["left"], R["right"], [5, 12]),
                                 configs={"hand": {"hand_frame": "own"}})
     raw = RawTake(take.points, take.offsets, take.rate)

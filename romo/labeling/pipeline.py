@@ -20,7 +20,7 @@ Step 5 is part of the labeling stage (label_batches), so it works on any confide
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -97,11 +97,14 @@ class LabelConfig:
                 raise ValueError(f"LabelConfig.{name}: expected {expected}, got {value!r}")
 
     def network_stages(self) -> tuple:
-        """The fields the networks' stages read (network_batches); configurations equal
-        here give the same confidences and features."""
-        return (self.batch_frames, self.route_threshold, self.hand_min_confidence, self.hand_max_rms,
-                self.hand_steady_s, self.hand_steady_deg, self.body_steady_s, self.body_steady_deg,
-                self.refine_alignment, self.refine_min_confidence, self.sinkhorn_iters)
+        """The values of every field but those only the labeling stage reads
+        (LABEL_STAGE_FIELDS, label_batches): configurations equal here give the same
+        confidences and features (network_batches). A new field counts as a network
+        one unless listed there, so at worst it costs a network pass, never a wrong reuse."""
+        return tuple(getattr(self, f.name) for f in fields(self) if f.name not in LABEL_STAGE_FIELDS)
+
+
+LABEL_STAGE_FIELDS = frozenset({"use_tracklets", "use_features", "resolve_sides", "dustbin_weight", "tracklets"})
 
 
 def _sinkhorn_rows(scores, dustbin: float, iters: int, counts: np.ndarray) -> np.ndarray:
@@ -516,8 +519,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             top_labels[a:b] = best
             top_conf[a:b] = np.take_along_axis(c, best, 1)
             dustbin[a:b] = c[:, N]
-            if config.dustbin_weight != 1.0:  # a new array: the caller's confidences stay as they are
-                c = np.concatenate([c[:, :N], config.dustbin_weight * c[:, N:]], 1)
+            if config.dustbin_weight != 1.0:
+                c = c.copy()  # the caller's confidences stay as they are
+                c[:, N] *= config.dustbin_weight
         if stream is not None:
             use_f = config.use_features and f is not None
             th = None
