@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 
 from romo.bodies import default_template
@@ -35,6 +37,28 @@ def test_body_and_hand_batches_hold_what_each_net_labels(rng):
     # hands alike (the left one mirrored).
     rest = t.layout.rest_positions[rig.finger_index["right"]] - rig.centre
     np.testing.assert_allclose(hp[hm], rest[hl[hm]], atol=1e-4)
+
+
+def test_hand_batches_keep_the_share_of_near_ghosts_asked_for():
+    t = default_template()
+    take = still_take(frames=10)
+    rng = np.random.default_rng(3)
+    fb = sample_frames(take, t.layout.parts, 8, rng)
+    rig = HandRig.from_layout(t.layout)
+    # A duplicate ghost 1.5 cm from one right fingertip in each frame, another 1.5 cm
+    # from a left one (within ghost_radius 4 cm of their hand, nearest to it).
+    B, n, _ = fb.points.shape
+    tips = [rig.finger_index[side][-1] for side in ("left", "right")]
+    extra = np.stack([fb.points[np.arange(B), (fb.labels == m).argmax(1)] + [0.015, 0, 0] for m in tips], 1)
+    fb = dataclasses.replace(fb, points=np.concatenate([fb.points, extra.astype(np.float32)], 1),
+                             mask=np.concatenate([fb.mask, np.ones((B, 2), bool)], 1),
+                             parts=np.concatenate([fb.parts, np.full((B, 2), 3)], 1),
+                             labels=np.concatenate([fb.labels, np.full((B, 2), -1)], 1))
+    kw = dict(noise_deg=0.0, leak=0.0, frame="own", centre_noise=0.0)
+    for share, ghosts in ((0.0, 0), (1.0, 1)):
+        hp, hm, hl = hand_batch(fb, rig, np.random.default_rng(0), ghost_share=share, **kw)
+        assert (((hl == -1) & hm).sum(1) == ghosts).all()
+        assert ((hl >= 0) & hm).sum() == 16 * 10
 
 
 def test_self_centred_hand_batches_and_hand_aligner_batches(rng):

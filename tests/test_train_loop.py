@@ -36,7 +36,7 @@ def test_training_resumes_to_the_same_weights(shared_data, tmp_path):
     assert any("resumed from step 3" in line for line in logs)
 
 
-@pytest.mark.parametrize("field", ["body_finger_share", "hand_wrist_share"])
+@pytest.mark.parametrize("field", ["body_finger_share", "hand_wrist_share", "hand_ghost_share"])
 @pytest.mark.parametrize("share", [-0.1, 1.5, float("nan")])
 def test_shares_are_shares(field, share):
     with pytest.raises(ValueError, match=field):

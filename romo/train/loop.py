@@ -64,6 +64,10 @@ class LabelerTrainConfig:
     hand_noise_deg: std of the hand frame's rotation error in the hand task, degrees.
     hand_wrist_share: the hand task's probability of keeping each of the hand's wrist and
         hand-back markers in its cloud, as a null (see hand_batch's wrist_share).
+    hand_ghost_share: the hand task's share of the ghosts near the hand (nearest marker of
+        that hand, within 4 cm) kept in its cloud (hand_batch's ghost_share). The pipeline
+        routes nearly all of them to the hand net: at 0.5 the ghosts it saw cost it 2.4
+        points of finger accuracy on training-split takes (92.6 % with them, 95.0 % without).
     body_finger_share: the share of finger points the body task's clouds keep (their
         target: the dustbin). The default leaves a few in as segmentation errors; 1.0
         gives the body net whole clouds, so that it sees the hands next to the wrist
@@ -88,6 +92,7 @@ class LabelerTrainConfig:
     hand_noise_deg: float = 3.0
     body_finger_share: float = 0.02
     hand_wrist_share: float = 0.0
+    hand_ghost_share: float = 0.5
     init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
@@ -114,7 +119,7 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         if not self.hand_noise_deg >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
-        for name in ("body_finger_share", "hand_wrist_share"):
+        for name in ("body_finger_share", "hand_wrist_share", "hand_ghost_share"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected a share in [0, 1], got {getattr(self, name)}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
@@ -177,7 +182,7 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
         arrays = body_batch(b, rng, cfg.align_noise_deg, leak=cfg.body_finger_share)
     elif cfg.task == "hand":
         arrays = hand_batch(b, source.hand_rig, rng, noise_deg=cfg.hand_noise_deg, frame=cfg.hand_frame,
-                            wrist_share=cfg.hand_wrist_share)
+                            wrist_share=cfg.hand_wrist_share, ghost_share=cfg.hand_ghost_share)
     elif cfg.task == "hand_aligner":
         arrays = hand_align_batch(b, source.hand_rig, rng)
     else:
