@@ -35,4 +35,14 @@ template <class T>
 void edge_extrema(const T* centre, const T* neighbour, int64_t B, int64_t n, int64_t d, const int64_t* counts,
                   const int64_t* idx, int64_t k, T* hi, T* lo);
 
+// Rotation-invariant descriptors of each valid point (the alignment nets' inputs,
+// romo.nets.align.invariant_descriptors): out (B, n, 1 + n_neighbours + n_quantiles)
+// holds |x_i|, the n_neighbours smallest distances to the other valid points of the
+// frame, ascending (0 past the m - 1 there are), and the quantiles of all m - 1 of
+// them by linear interpolation between order statistics (numpy's and torch's
+// "linear": position q (m - 2)); all 0 for a frame's only point and padding rows.
+template <class T>
+void distance_descriptors(const T* points, int64_t B, int64_t n, const int64_t* counts, int64_t n_neighbours,
+                          const T* quantiles, int64_t n_quantiles, T* out);
+
 }  // namespace romo

@@ -2,10 +2,11 @@
 romo's compiled kernels (C++17, Eigen, nanoflann, OpenMP). Arrays in and out are numpy; float kernels take float32 or float64 and answer in the same precision.
 """
 from __future__ import annotations
+import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['build_tracklets', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'label_candidates', 'labels_from_candidates', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'tracklet_score_sums', 'twist_rotation', 'twist_swing']
+__all__: list[str] = ['build_tracklets', 'distance_descriptors', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'label_candidates', 'labels_from_candidates', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'tracklet_score_sums', 'twist_rotation', 'twist_swing']
 def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, fixed_ids: numpy.typing.ArrayLike | None = None, first_new_id: typing.SupportsInt | typing.SupportsIndex = 0, point_th_pos: numpy.typing.ArrayLike | None = None) -> numpy.ndarray:
     """
     Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
@@ -28,6 +29,26 @@ def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayL
     Returns:
         (P,) int64 tracklet id per point: fixed ids for the tracklets carried on,
         new ones numbered from first_new_id in order of first point; -1 for NaN rows.
+    """
+def distance_descriptors(points: numpy.typing.ArrayLike, n_neighbours: typing.SupportsInt | typing.SupportsIndex, quantiles: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex], counts: numpy.typing.ArrayLike | None = None) -> numpy.ndarray:
+    """
+    Rotation-invariant per-point descriptors of padded frames (the alignment nets' inputs).
+    
+    For each valid point i of a frame with m valid points: |x_i| (the frames are centred
+    by the caller), its n_neighbours smallest distances to the other m - 1 valid points,
+    ascending (0 past the m - 1 there are), and the given quantiles of those m - 1
+    distances by linear interpolation between order statistics (position q (m - 2), as
+    numpy.quantile's and torch.quantile's "linear"). A frame's only point has 0 for
+    every distance term; padding rows are 0.
+    
+    Args:
+        points: (B, n, 3) float32/float64 metres, padded frames.
+        n_neighbours: nearest distances per point (>= 0).
+        quantiles: values in [0, 1].
+        counts: (B,) valid points per frame, or None.
+    
+    Returns:
+        (B, n, 1 + n_neighbours + len(quantiles)) same dtype, metres.
     """
 def edge_extrema(centre: numpy.typing.ArrayLike, neighbour: numpy.typing.ArrayLike, idx: numpy.typing.ArrayLike, counts: numpy.typing.ArrayLike | None = None) -> tuple[numpy.ndarray, numpy.ndarray]:
     """

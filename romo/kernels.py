@@ -17,6 +17,7 @@ import numpy as np
 
 from romo._core import (
     build_tracklets,
+    distance_descriptors,
     edge_extrema,
     edge_features,
     forward_kinematics,
@@ -41,6 +42,7 @@ from romo._core import (
 
 __all__ = [
     "build_tracklets",
+    "distance_descriptors",
     "edge_extrema",
     "edge_features",
     "forward_kinematics",

@@ -70,6 +70,26 @@ def knn_naive(x, k, counts=None):
     return idx, dist2
 
 
+def distance_descriptors_naive(x, n_neighbours, quantiles, counts=None):
+    """Per point, its norm, then its distances to the frame's other valid points sorted in
+    float64: the first n_neighbours (0-filled) and numpy.quantile's linear quantiles."""
+    x = np.asarray(x, np.float64)
+    B, n, _ = x.shape
+    counts = np.full(B, n) if counts is None else np.asarray(counts)
+    out = np.zeros((B, n, 1 + n_neighbours + len(quantiles)))
+    for b in range(B):
+        m = int(counts[b])
+        for i in range(m):
+            out[b, i, 0] = np.linalg.norm(x[b, i])
+            d = np.sort([np.linalg.norm(x[b, i] - x[b, j]) for j in range(m) if j != i])
+            if len(d) == 0:
+                continue
+            near = d[:n_neighbours]
+            out[b, i, 1:1 + len(near)] = near
+            out[b, i, 1 + n_neighbours:] = np.quantile(d, quantiles, method="linear")
+    return out
+
+
 def edge_features_naive(x, idx, counts=None):
     x = np.asarray(x)
     B, n, d = x.shape

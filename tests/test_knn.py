@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
-from reference import edge_features_naive, knn_naive
+from reference import distance_descriptors_naive, edge_features_naive, knn_naive, random_rotations
 
-from romo.kernels import edge_features, knn_features, knn_positions, pad_ragged
+from romo.kernels import distance_descriptors, edge_features, knn_features, knn_positions, pad_ragged
 
 
 def check_against_naive(idx, dist2, x, k, counts, rtol):
@@ -38,6 +38,14 @@ def test_features_match_naive(rng, dtype, rtol):
     counts = np.array([25, 0, 1, 5, 17, 25])
     idx, d = knn_features(x, 16, counts)
     check_against_naive(idx, d, x, 16, counts, rtol)
+
+
+def test_large_frames_take_the_tree_and_match_naive(rng):
+    # Frames over 256 points search a k-d tree instead of all pairs: the same rule.
+    x = rng.normal(size=(2, 400, 3))
+    counts = np.array([400, 257])
+    idx, d = knn_positions(x, 12, counts)
+    check_against_naive(idx, d, x, 12, counts, 1e-12)
 
 
 def test_rank_zero_is_the_point_itself(rng):
@@ -99,6 +107,42 @@ def test_pad_ragged_round_trip(rng):
         pad_ragged(pts, np.array([0, 4, 8]))
 
 
+@pytest.mark.parametrize("dtype, rtol", [(np.float32, 1e-5), (np.float64, 1e-12)])
+def test_distance_descriptors_match_naive(rng, dtype, rtol):
+    x = rng.normal(size=(12, 20, 3)).astype(dtype)
+    counts = rng.integers(0, 21, 12)
+    counts[:4] = [0, 1, 2, 20]  # empty, a lone point (no distances), fewer than n_neighbours
+    x[0, :] = np.nan  # padding is never read
+    x[1, 1:] = np.nan
+    q = (0.1, 0.25, 0.5, 0.75, 0.9, 1.0)
+    out = distance_descriptors(x, 8, q, counts)
+    assert out.dtype == dtype and out.shape == (12, 20, 15)
+    np.testing.assert_allclose(out, distance_descriptors_naive(np.nan_to_num(x), 8, q, counts), rtol=rtol, atol=1e-6)
+
+
+def test_distance_descriptors_are_invariant_and_agree_with_the_torch_path(rng):
+    import torch
+
+    from romo.nets.align import QUANTILES, invariant_descriptors
+
+    counts = np.array([17, 3, 1, 0, 25])
+    x = rng.normal(size=(5, 25, 3)).astype(np.float32) * (np.arange(25)[None, :, None] < counts[:, None, None])
+    out = distance_descriptors(x, 8, QUANTILES, counts)
+    # A rotation of each frame and a permutation of its valid points change nothing but the order.
+    R = random_rotations((5,), rng).astype(np.float32)
+    perm = np.stack([np.r_[rng.permutation(c), np.arange(c, 25)] for c in counts])
+    moved = np.take_along_axis(np.einsum("bij,bnj->bni", R, x), perm[..., None], 1)
+    np.testing.assert_allclose(distance_descriptors(moved, 8, QUANTILES, counts),
+                               np.take_along_axis(out, perm[..., None], 1), atol=2e-6)
+    mask = torch.arange(25)[None] < torch.from_numpy(counts)[:, None]
+    with torch.enable_grad():  # the torch path (training), which the kernel replaces at inference
+        ref = invariant_descriptors(torch.from_numpy(x), mask, 8).numpy()
+    with torch.no_grad():
+        fast = invariant_descriptors(torch.from_numpy(x), mask, 8).numpy()
+    np.testing.assert_allclose(out, ref, atol=1e-6)
+    np.testing.assert_array_equal(fast, out)
+
+
 @pytest.mark.parametrize(
     "call, match",
     [
@@ -110,6 +154,11 @@ def test_pad_ragged_round_trip(rng):
         (lambda: edge_features(np.zeros((1, 4, 3), np.float32), np.full((1, 4, 2), 4)), "neighbour index"),
         (lambda: edge_features(np.zeros((1, 4, 3), np.float32), np.zeros((1, 3, 2), np.int64)), "idx: expected shape"),
         (lambda: edge_features(np.zeros((1, 4, 3), np.float32), np.zeros((1, 4, 2))), "integer"),
+        (lambda: distance_descriptors(np.zeros((1, 4, 2), np.float32), 2, [0.5]), r"points: expected shape \(B, n, 3\)"),
+        (lambda: distance_descriptors(np.zeros((1, 4, 3), np.float32), -1, [0.5]), "n_neighbours: expected >= 0"),
+        (lambda: distance_descriptors(np.zeros((1, 4, 3), np.float32), 2, [1.5]), r"quantiles: expected values in \[0, 1\]"),
+        (lambda: distance_descriptors(np.full((1, 4, 3), np.inf, np.float32), 2, [0.5]), "NaN or inf"),
+        (lambda: distance_descriptors(np.zeros((1, 4, 3), np.float32), 2, [0.5], [5]), r"counts\[0\] = 5"),
     ],
 )
 def test_bad_input_raises_value_error(call, match):

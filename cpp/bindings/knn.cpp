@@ -82,6 +82,23 @@ Pair extrema_t(const py::array& c_in, const py::array& nb_in, const py::array_t<
   return Pair(hi, lo);
 }
 
+template <class T>
+py::array descriptors_t(const py::array& x_in, int64_t n_neighbours, const std::vector<double>& quantiles,
+                        const std::vector<int64_t>& counts) {
+  const auto x = contiguous<T>(x_in);
+  const py::ssize_t B = x.shape(0), n = x.shape(1);
+  for (py::ssize_t b = 0; b < B; ++b) check_finite(x.data() + b * n * 3, counts[b] * 3, "points");
+  const std::vector<T> q(quantiles.begin(), quantiles.end());
+  const py::ssize_t width = 1 + n_neighbours + static_cast<py::ssize_t>(q.size());
+  auto out = empty<T>({B, n, width});
+  T* o = out.mutable_data();
+  {
+    py::gil_scoped_release release;
+    distance_descriptors<T>(x.data(), B, n, counts.data(), n_neighbours, q.data(), static_cast<int64_t>(q.size()), o);
+  }
+  return out;
+}
+
 }  // namespace
 
 void bind_knn(py::module_& m) {
@@ -153,6 +170,37 @@ Args:
 
 Returns:
     (hi, lo): (B, n, d) each, same dtype; zero for padding rows.)doc");
+  m.def(
+      "distance_descriptors",
+      [](const ArrayLike& points, int64_t n_neighbours, const std::vector<double>& quantiles,
+         const OptArray& counts) -> py::array {
+        const Precision p = precision_of(points, "points");
+        check_shape(points, "points", {-1, -1, 3}, "(B, n, 3)");
+        if (n_neighbours < 0) fail("n_neighbours: expected >= 0, got " + std::to_string(n_neighbours));
+        for (double q : quantiles)
+          if (!(q >= 0.0 && q <= 1.0)) fail("quantiles: expected values in [0, 1], got " + std::to_string(q));
+        const auto c = counts_or_full(counts, points.shape(0), points.shape(1), "counts");
+        return p == Precision::f32 ? descriptors_t<float>(points, n_neighbours, quantiles, c)
+                                   : descriptors_t<double>(points, n_neighbours, quantiles, c);
+      },
+      py::arg("points"), py::arg("n_neighbours"), py::arg("quantiles"), py::arg("counts") = py::none(),
+      R"doc(Rotation-invariant per-point descriptors of padded frames (the alignment nets' inputs).
+
+For each valid point i of a frame with m valid points: |x_i| (the frames are centred
+by the caller), its n_neighbours smallest distances to the other m - 1 valid points,
+ascending (0 past the m - 1 there are), and the given quantiles of those m - 1
+distances by linear interpolation between order statistics (position q (m - 2), as
+numpy.quantile's and torch.quantile's "linear"). A frame's only point has 0 for
+every distance term; padding rows are 0.
+
+Args:
+    points: (B, n, 3) float32/float64 metres, padded frames.
+    n_neighbours: nearest distances per point (>= 0).
+    quantiles: values in [0, 1].
+    counts: (B,) valid points per frame, or None.
+
+Returns:
+    (B, n, 1 + n_neighbours + len(quantiles)) same dtype, metres.)doc");
 }
 
 }  // namespace romo::bind

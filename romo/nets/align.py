@@ -4,14 +4,23 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from romo.nets.layers import PointEncoder
+from romo import kernels
+from romo.nets.layers import PointEncoder, packed
 
 
 def invariant_descriptors(points: torch.Tensor, mask: torch.Tensor, n_neighbours: int) -> torch.Tensor:
     """(B, n, 1 + n_neighbours + len(QUANTILES)) rotation-invariant inputs per point: its
     distance to the cloud's centre (the points are centred), its n_neighbours nearest
     distances to other valid points, ascending, and the QUANTILES of its distances to all
-    other valid points (metres; 0 where fewer points exist)."""
+    other valid points (metres; 0 where fewer points exist).
+
+    At inference on packed CPU frames the C++ kernel (kernels.distance_descriptors)
+    computes the same values, about 6 times faster than sorting the whole distance
+    matrix in torch (256 frames of 85 points, this machine, measured with training running)."""
+    if not torch.is_grad_enabled() and packed(points, mask):
+        out = kernels.distance_descriptors(points.detach().contiguous().numpy(), n_neighbours, QUANTILES,
+                                           mask.sum(1).numpy())
+        return torch.from_numpy(out)
     d = torch.cdist(points, points, compute_mode="donot_use_mm_for_euclid_dist")
     n = points.shape[1]
     invalid = ~mask[:, None, :] | torch.eye(n, dtype=torch.bool, device=points.device)[None]

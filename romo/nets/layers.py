@@ -12,18 +12,25 @@ from torch import nn
 from romo import kernels
 
 
+def packed(x: torch.Tensor, mask: torch.Tensor) -> bool:
+    """Whether a batch suits the C++ kernels: float32/float64 CPU tensors whose valid
+    points come first in every frame (mask rows of the form [True]*m + [False]*(n - m))."""
+    if x.device.type != "cpu" or x.dtype not in (torch.float32, torch.float64):
+        return False
+    n = mask.shape[1]
+    return bool((mask == (torch.arange(n, device=mask.device)[None] < mask.sum(1)[:, None])).all())
+
+
 def knn_indices(x: torch.Tensor, mask: torch.Tensor, k: int) -> torch.Tensor:
     """(B, n, k) indices of each point's k nearest valid points in feature space, itself
     included, by squared distance; where a frame has fewer than k valid points the
     farthest found repeats (the rule of romo.kernels.knn_features). Padding rows get
     their own index (harmless: their outputs are masked)."""
     B, n, _ = x.shape
-    count = mask.sum(1)
-    prefix = bool((mask == (torch.arange(n, device=x.device)[None] < count[:, None])).all())
-    if not torch.is_grad_enabled() and prefix and x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64):
+    if not torch.is_grad_enabled() and packed(x, mask):
         # Inference on packed frames: the C++ kernel (exact differences, same rule).
         fn = kernels.knn_positions if x.shape[-1] == 3 else kernels.knn_features
-        idx, _ = fn(x.detach().contiguous().numpy(), k, count.numpy())
+        idx, _ = fn(x.detach().contiguous().numpy(), k, mask.sum(1).numpy())
         idx = torch.from_numpy(idx)
         return torch.where(idx < 0, torch.arange(n)[None, :, None].expand(B, n, k), idx)
     with torch.no_grad():
