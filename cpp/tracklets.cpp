@@ -364,7 +364,7 @@ std::vector<double> tracklet_score_sums(const int64_t* ids, int64_t P, const flo
 
 void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, int64_t n_tr,
                             const int64_t* cand_ptr, const int32_t* cand_label, const float* cand_score, int64_t L,
-                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet) {
+                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet, bool split_conflicts) {
   std::vector<int64_t> start, members;
   group_members(ids, P, n_tr, start, members);
   std::vector<int32_t> frame_of(P);
@@ -385,8 +385,37 @@ void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offset
   const int64_t wpf = (L + 63) / 64;
   std::vector<uint64_t> taken(static_cast<size_t>(T) * wpf, 0), busy(wpf);
   labels_per_tracklet.assign(n_tr, -1);
+  for (int64_t p = 0; p < P; ++p) point_labels[p] = -1;
+  auto is_taken = [&](int64_t p, int64_t c) { return (taken[size_t(frame_of[p]) * wpf + (c >> 6)] >> (c & 63)) & 1; };
+  auto take = [&](int64_t p, int64_t c) {
+    taken[size_t(frame_of[p]) * wpf + (c >> 6)] |= uint64_t(1) << (c & 63);
+    point_labels[p] = static_cast<int32_t>(c);
+  };
+  std::vector<int64_t> order;
   for (const int64_t t : visit) {
     if (cand_ptr[t] == cand_ptr[t + 1]) continue;  // a ghost
+    if (split_conflicts) {
+      // Candidates best first (ties: lower label); each goes to the members still
+      // unlabeled whose frame has it free.
+      order.resize(cand_ptr[t + 1] - cand_ptr[t]);
+      std::iota(order.begin(), order.end(), cand_ptr[t]);
+      std::sort(order.begin(), order.end(), [&](int64_t a, int64_t b) {
+        return cand_score[a] > cand_score[b] || (cand_score[a] == cand_score[b] && cand_label[a] < cand_label[b]);
+      });
+      int64_t left = start[t + 1] - start[t];
+      for (const int64_t k : order) {
+        const int64_t c = cand_label[k];
+        for (int64_t i = start[t]; i < start[t + 1]; ++i) {
+          const int64_t p = members[i];
+          if (point_labels[p] >= 0 || is_taken(p, c)) continue;
+          take(p, c);
+          --left;
+          if (labels_per_tracklet[t] < 0) labels_per_tracklet[t] = static_cast<int32_t>(c);
+        }
+        if (left == 0) break;
+      }
+      continue;
+    }
     std::fill(busy.begin(), busy.end(), 0);
     for (int64_t i = start[t]; i < start[t + 1]; ++i) {
       const uint64_t* row = &taken[size_t(frame_of[members[i]]) * wpf];
@@ -404,11 +433,9 @@ void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offset
       }
     }
     if (chosen < 0) continue;  // every candidate taken: a ghost
-    for (int64_t i = start[t]; i < start[t + 1]; ++i)
-      taken[size_t(frame_of[members[i]]) * wpf + (chosen >> 6)] |= uint64_t(1) << (chosen & 63);
+    for (int64_t i = start[t]; i < start[t + 1]; ++i) take(members[i], chosen);
     labels_per_tracklet[t] = static_cast<int32_t>(chosen);
   }
-  for (int64_t p = 0; p < P; ++p) point_labels[p] = ids[p] >= 0 ? labels_per_tracklet[ids[p]] : -1;
 }
 
 void label_candidates(const double* sums, int64_t n_tr, int64_t L1, double q, std::vector<int64_t>& cand_ptr,
@@ -445,7 +472,7 @@ void label_candidates(const double* sums, int64_t n_tr, int64_t L1, double q, st
 
 void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
                      const float* conf, int64_t L1, double q, int32_t* point_labels,
-                     std::vector<int32_t>& labels_per_tracklet) {
+                     std::vector<int32_t>& labels_per_tracklet, bool split_conflicts) {
   int64_t n_tr = 0;
   for (int64_t p = 0; p < P; ++p) n_tr = std::max(n_tr, ids[p] + 1);
   const std::vector<double> sums = tracklet_score_sums(ids, P, conf, L1, q, n_tr);
@@ -454,7 +481,7 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
   std::vector<float> cand_score;
   label_candidates(sums.data(), n_tr, L1, q, cand_ptr, cand_label, cand_score, 0);
   labels_from_candidates(ids, P, offsets, T, n_tr, cand_ptr.data(), cand_label.data(), cand_score.data(), L1 - 1,
-                         point_labels, labels_per_tracklet);
+                         point_labels, labels_per_tracklet, split_conflicts);
 }
 
 }  // namespace romo

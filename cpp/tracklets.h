@@ -51,9 +51,13 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& graph, const float* 
 // their best real-label score; each takes its highest-scoring real label that
 // scores above its dustbin score and is free in every frame the tracklet
 // spans; if there is none it is a ghost (-1). point_labels (P,).
+// split_conflicts: instead, each candidate in turn (best first) goes to the
+// tracklet's members still unlabeled whose frame has it free, so a conflict in
+// a few frames costs those frames only; labels_per_tracklet is then the first
+// label the tracklet took (its members may hold several).
 void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
                      const float* confidences, int64_t L1, double q, int32_t* point_labels,
-                     std::vector<int32_t>& labels_per_tracklet);
+                     std::vector<int32_t>& labels_per_tracklet, bool split_conflicts = false);
 
 // The parts of tracklet_labels, for takes labeled frame batch by frame batch.
 // Sums (n_tracklets, L + 1) of f(c) over each tracklet's members: c^q (q > 0) or
@@ -69,6 +73,7 @@ void label_candidates(const double* sums, int64_t n_tracklets, int64_t L1, doubl
 // Conflicts resolved over the take as in tracklet_labels, from the candidates.
 void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, int64_t n_tracklets,
                             const int64_t* cand_ptr, const int32_t* cand_label, const float* cand_score, int64_t L,
-                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet);
+                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet,
+                            bool split_conflicts = false);
 
 }  // namespace romo

@@ -194,20 +194,22 @@ def label_candidates(sums: numpy.typing.ArrayLike, q: typing.SupportsFloat | typ
         labels / (C,) float32 scores in label order: tracklet t's candidates are
         [ptr[t], ptr[t+1]).
     """
-def labels_from_candidates(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, ptr: numpy.typing.ArrayLike, labels: numpy.typing.ArrayLike, scores: numpy.typing.ArrayLike, n_labels: typing.SupportsInt | typing.SupportsIndex) -> tuple[numpy.ndarray, numpy.ndarray]:
+def labels_from_candidates(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, ptr: numpy.typing.ArrayLike, labels: numpy.typing.ArrayLike, scores: numpy.typing.ArrayLike, n_labels: typing.SupportsInt | typing.SupportsIndex, split_conflicts: bool = False) -> tuple[numpy.ndarray, numpy.ndarray]:
     """
     tracklet_labels from each tracklet's candidate labels (label_candidates).
     
     Tracklets are visited in descending order of their best candidate's score
     (ties by id); each takes its best candidate (ties: lower label) still free in
-    every frame it spans, else it is a ghost (-1). So tracklet_labels(ids, offsets,
-    c, q) equals labels_from_candidates(ids, offsets, *label_candidates(
-    tracklet_score_sums(ids, c, q, n), q), n_labels = L).
+    every frame it spans, else it is a ghost (-1); with split_conflicts, per
+    member as in tracklet_labels. So tracklet_labels(ids, offsets, c, q, s) equals
+    labels_from_candidates(ids, offsets, *label_candidates(
+    tracklet_score_sums(ids, c, q, n), q), n_labels = L, split_conflicts = s).
     
     Args:
         ids: (P,) int tracklet id per point (-1: none); offsets: (T + 1,) frame offsets.
         ptr, labels, scores: the candidates as label_candidates gives them, a row per id.
         n_labels: L, the number of real labels.
+        split_conflicts: resolve conflicts per member rather than per tracklet.
     
     Returns:
         (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.
@@ -287,7 +289,7 @@ def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLi
         (later, earlier, weight): (E,) int64 point indices (later > earlier, in
         an earlier frame) and (E,) float32 weights, sorted by (later, earlier).
     """
-def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, confidences: numpy.typing.ArrayLike, q: typing.SupportsFloat | typing.SupportsIndex = 1.0) -> tuple[numpy.ndarray, numpy.ndarray]:
+def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, confidences: numpy.typing.ArrayLike, q: typing.SupportsFloat | typing.SupportsIndex = 1.0, split_conflicts: bool = False) -> tuple[numpy.ndarray, numpy.ndarray]:
     """
     Tracklet labels from L-q pooled confidences (RoMo Sec. 3.2, Eq. 3).
     
@@ -297,7 +299,9 @@ def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike
     real-label score (ties by id); each takes its highest-scoring real label that
     scores above its own dustbin score and is still free in every frame it spans,
     so no two points of one frame share a real label; with none left it is a
-    ghost (-1).
+    ghost (-1). split_conflicts: each candidate in turn, best first, goes instead
+    to the members still unlabeled whose frame has it free (a conflict in some
+    frames costs those frames only; the rest of the members may be ghosts).
     
     Args:
         ids: (P,) int tracklet id per point (-1: none), from build_tracklets.
@@ -305,9 +309,11 @@ def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike
         confidences: (P, L + 1) float, per point probabilities over L labels, last column the dustbin
             (the rows of exp(sinkhorn_log(...))).
         q: the norm's order, q >= 0.
+        split_conflicts: resolve conflicts per member rather than per tracklet.
     
     Returns:
-        (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts.
+        (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts
+            (with split_conflicts, a tracklet's first label taken).
     """
 def tracklet_score_sums(ids: numpy.typing.ArrayLike, confidences: numpy.typing.ArrayLike, q: typing.SupportsFloat | typing.SupportsIndex = 1.0, n_tracklets: typing.SupportsInt | typing.SupportsIndex = 0) -> numpy.ndarray:
     """

@@ -205,8 +205,9 @@ def cluster_tracklets_ref(later, earlier, weight, offsets, window, valid, fixed_
     return ids
 
 
-def tracklet_labels_ref(ids, offsets, conf, q):
-    """L-q pooled labels with the kernel's conflict rule, written with sorts and a set."""
+def tracklet_labels_ref(ids, offsets, conf, q, split_conflicts=False):
+    """L-q pooled labels with the kernel's conflict rule, written with sorts and a set
+    (split_conflicts: each label in turn to the members whose frame has it free)."""
     conf = np.asarray(conf, np.float64)
     L = conf.shape[1] - 1
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
@@ -225,15 +226,25 @@ def tracklet_labels_ref(ids, offsets, conf, q):
     best = scores[:, :L].max(1) if L else np.zeros(n_tr)
     taken = set()
     labels = np.full(n_tr, -1, np.int32)
+    point = np.full(len(ids), -1, np.int32)
     for t in sorted(range(n_tr), key=lambda t: (-best[t], t)):
         frames = frame[groups[t]].tolist()
         s = scores[t]
         for lab in sorted((l for l in range(L) if s[l] > s[L] and s[l] > 0), key=lambda l: (-s[l], l)):
+            if split_conflicts:
+                for p, f in zip(groups[t], frames):
+                    if point[p] < 0 and (f, lab) not in taken:
+                        point[p] = lab
+                        taken.add((f, lab))
+                        if labels[t] < 0:
+                            labels[t] = lab
+                continue
             if all((f, lab) not in taken for f in frames):
                 taken.update((f, lab) for f in frames)
                 labels[t] = lab
                 break
-    point = np.where(ids >= 0, labels[np.maximum(ids, 0)], -1).astype(np.int32)
+    if not split_conflicts:
+        point = np.where(ids >= 0, labels[np.maximum(ids, 0)], -1).astype(np.int32)
     return point, labels
 
 

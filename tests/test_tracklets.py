@@ -96,16 +96,17 @@ def test_float64_points_are_accepted(rng):
     np.testing.assert_array_equal(build_tracklets(pts, off), build_tracklets(pts.astype(np.float32), off))
 
 
+@pytest.mark.parametrize("split", [False, True])
 @pytest.mark.parametrize("q", [0.0, 1.0, 2.0, 0.5])
-def test_labels_match_reference(rng, q):
+def test_labels_match_reference(rng, q, split):
     pts, off, truth = moving_markers(50, 12, rng, n_ghosts=3, drop=0.1, speed=0.005)
     ids = build_tracklets(pts, off, **PARAMS)
     L = 12
     logits = rng.normal(size=(len(pts), L + 1))
     logits[np.arange(len(pts)), np.where(truth >= 0, truth, L)] += 2.0
     conf = (np.exp(logits) / np.exp(logits).sum(1, keepdims=True)).astype(np.float32)
-    point, per_tracklet = tracklet_labels(ids, off, conf, q)
-    ref_point, ref_tracklet = tracklet_labels_ref(ids, off, conf, q)
+    point, per_tracklet = tracklet_labels(ids, off, conf, q, split)
+    ref_point, ref_tracklet = tracklet_labels_ref(ids, off, conf, q, split)
     np.testing.assert_array_equal(per_tracklet, ref_tracklet)
     np.testing.assert_array_equal(point, ref_point)
     frame = np.repeat(np.arange(len(off) - 1), np.diff(off))
@@ -129,6 +130,24 @@ def test_conflict_goes_to_the_stronger_tracklet():
     conf[[1, 3]] = [0.6, 0.1, 0.3]
     _, per = tracklet_labels(ids, off, conf, 1.0)
     np.testing.assert_array_equal(per, [0, -1])
+
+
+def test_split_conflicts_cost_only_the_frames_in_conflict():
+    # Tracklet 0 (frames 0-1, sure of label 0) and tracklet 1 (frames 1-3, label 0 then 1)
+    # meet in frame 1. Whole tracklets: 1 loses label 0 everywhere and takes label 1.
+    # Split: 1 keeps label 0 in frames 2-3 and takes label 1 in frame 1 only.
+    off = np.array([0, 1, 3, 4, 5])
+    ids = np.array([0, 0, 1, 1, 1])
+    conf = np.array([[0.95, 0.0, 0.05], [0.95, 0.0, 0.05], [0.6, 0.3, 0.1], [0.6, 0.3, 0.1], [0.6, 0.3, 0.1]], np.float32)
+    point, per = tracklet_labels(ids, off, conf, 1.0)
+    np.testing.assert_array_equal(point, [0, 0, 1, 1, 1])
+    point, per = tracklet_labels(ids, off, conf, 1.0, split_conflicts=True)
+    np.testing.assert_array_equal(point, [0, 0, 1, 0, 0])
+    np.testing.assert_array_equal(per, [0, 0])
+    # Without a second candidate (dustbin above label 1) the frame in conflict is a ghost.
+    conf[2:] = [0.6, 0.1, 0.3]
+    point, _ = tracklet_labels(ids, off, conf, 1.0, split_conflicts=True)
+    np.testing.assert_array_equal(point, [0, 0, -1, 0, 0])
 
 
 def test_voting_ignores_confidence_size():
@@ -272,13 +291,14 @@ def test_stream_keeps_tracklets_whole_across_batches(rng, with_features):
     assert crossing(whole) >= 5 and crossing(ids) >= 0.7 * crossing(whole)
 
 
+@pytest.mark.parametrize("split", [False, True])
 @pytest.mark.parametrize("q", [0.0, 1.0, 2.0, 0.5])
-def test_candidates_give_the_same_labels(rng, q):
+def test_candidates_give_the_same_labels(rng, q, split):
     pts, off, truth = moving_markers(60, 8, rng, n_ghosts=2, drop=0.1)
     ids = build_tracklets(pts, off, **PARAMS)
     conf = rng.dirichlet(np.ones(9) * 0.3, len(pts)).astype(np.float32)
     n = int(ids.max()) + 1
-    whole = tracklet_labels(ids, off, conf, q)
+    whole = tracklet_labels(ids, off, conf, q, split)
     sums = tracklet_score_sums(ids, conf, q, n)
     assert sums.shape == (n, 9) and sums.dtype == np.float64
     ptr, labels, scores = label_candidates(sums, q)
@@ -289,7 +309,7 @@ def test_candidates_give_the_same_labels(rng, q):
     np.testing.assert_array_equal(labels, np.concatenate(want))
     root = sums if q in (0.0, 1.0) else sums ** (1 / q)
     np.testing.assert_allclose(scores, np.concatenate([root[t, w] for t, w in enumerate(want)]), rtol=1e-6)
-    for got, want in zip(labels_from_candidates(ids, off, ptr, labels, scores, 8), whole):
+    for got, want in zip(labels_from_candidates(ids, off, ptr, labels, scores, 8, split), whole):
         np.testing.assert_array_equal(got, want)
     # At most 2 kept: each tracklet's 2 best, in label order.
     ptr2, labels2, scores2 = label_candidates(sums, q, max_candidates=2)
@@ -299,21 +319,22 @@ def test_candidates_give_the_same_labels(rng, q):
         np.testing.assert_array_equal(labels2[ptr2[t]:ptr2[t + 1]], np.sort(mine))
 
 
+@pytest.mark.parametrize("split", [False, True])
 @pytest.mark.parametrize("q", [0.0, 1.0, 2.0])
-def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q):
+def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q, split):
     # The same tracklets pooled batch by batch, closed as they end, then resolved.
     pts, off, truth = moving_markers(90, 8, rng, n_ghosts=2, drop=0.1, speed=0.005)
     ids = build_tracklets(pts, off, **PARAMS)
     conf = rng.dirichlet(np.ones(9) * 0.3, len(pts)).astype(np.float32)
     frame = np.repeat(np.arange(90), np.diff(off))
-    pool = ScorePool(9, q)
+    pool = ScorePool(9, q, split_conflicts=split)
     for t0 in range(0, 90, 20):
         a, b = off[t0], off[min(90, t0 + 20)]
         pool.add(ids[a:b], conf[a:b])
         recent = ids[(frame >= t0 + 20 - PARAMS["window"]) & (frame < t0 + 20)]
         pool.close_all_but(recent)
         assert len(pool.open_ids) <= len(np.unique(recent))
-    np.testing.assert_array_equal(pool.labels(ids, off), tracklet_labels(ids, off, conf, q)[0])
+    np.testing.assert_array_equal(pool.labels(ids, off), tracklet_labels(ids, off, conf, q, split)[0])
     assert (ids[np.diff(np.r_[-1, ids]) != 0] >= 0).all()
 
 

@@ -260,7 +260,8 @@ Returns:
     new ones numbered from first_new_id in order of first point; -1 for NaN rows.)doc");
   m.def(
       "tracklet_labels",
-      [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& conf_in, double q) -> Pair {
+      [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& conf_in, double q,
+         bool split_conflicts) -> Pair {
         const auto ids = check_ids(ids_in);
         const py::ssize_t P = ids.shape(0);
         const auto conf = check_confidences(conf_in, P);
@@ -276,13 +277,14 @@ Returns:
         int32_t* out = point_labels.mutable_data();
         {
           py::gil_scoped_release release;
-          tracklet_labels(id, P, off.data(), T, c, L1, q, out, per_tracklet);
+          tracklet_labels(id, P, off.data(), T, c, L1, q, out, per_tracklet, split_conflicts);
         }
         auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
         std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
         return Pair(point_labels, tl);
       },
       py::arg("ids"), py::arg("offsets"), py::arg("confidences"), py::arg("q") = 1.0,
+      py::arg("split_conflicts") = false,
       R"doc(Tracklet labels from L-q pooled confidences (RoMo Sec. 3.2, Eq. 3).
 
 score_l = (sum_m c_ml^q)^(1/q) over the tracklet's members for q > 0 (q = 1:
@@ -291,7 +293,9 @@ sum), or for q = 0 the number of members whose arg-max (dustbin included) is l
 real-label score (ties by id); each takes its highest-scoring real label that
 scores above its own dustbin score and is still free in every frame it spans,
 so no two points of one frame share a real label; with none left it is a
-ghost (-1).
+ghost (-1). split_conflicts: each candidate in turn, best first, goes instead
+to the members still unlabeled whose frame has it free (a conflict in some
+frames costs those frames only; the rest of the members may be ghosts).
 
 Args:
     ids: (P,) int tracklet id per point (-1: none), from build_tracklets.
@@ -299,9 +303,11 @@ Args:
     confidences: (P, L + 1) float, per point probabilities over L labels, last column the dustbin
         (the rows of exp(sinkhorn_log(...))).
     q: the norm's order, q >= 0.
+    split_conflicts: resolve conflicts per member rather than per tracklet.
 
 Returns:
-    (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts.)doc");
+    (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts
+        (with split_conflicts, a tracklet's first label taken).)doc");
   m.def(
       "tracklet_score_sums",
       [](const ArrayLike& ids_in, const ArrayLike& conf_in, double q, int64_t n_tracklets) -> py::array {
@@ -387,7 +393,7 @@ Returns:
   m.def(
       "labels_from_candidates",
       [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& ptr_in, const ArrayLike& label_in,
-         const ArrayLike& score_in, int64_t n_labels) -> Pair {
+         const ArrayLike& score_in, int64_t n_labels, bool split_conflicts) -> Pair {
         const auto ids = check_ids(ids_in);
         const py::ssize_t P = ids.shape(0);
         const auto off = check_offsets_for(offsets, P);
@@ -421,25 +427,28 @@ Returns:
         {
           py::gil_scoped_release release;
           labels_from_candidates(ids.data(), P, off.data(), T, n_tr, pp, label.data(), score.data(), n_labels,
-                                 point_labels.mutable_data(), per_tracklet);
+                                 point_labels.mutable_data(), per_tracklet, split_conflicts);
         }
         auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
         std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
         return Pair(point_labels, tl);
       },
       py::arg("ids"), py::arg("offsets"), py::arg("ptr"), py::arg("labels"), py::arg("scores"), py::arg("n_labels"),
+      py::arg("split_conflicts") = false,
       R"doc(tracklet_labels from each tracklet's candidate labels (label_candidates).
 
 Tracklets are visited in descending order of their best candidate's score
 (ties by id); each takes its best candidate (ties: lower label) still free in
-every frame it spans, else it is a ghost (-1). So tracklet_labels(ids, offsets,
-c, q) equals labels_from_candidates(ids, offsets, *label_candidates(
-tracklet_score_sums(ids, c, q, n), q), n_labels = L).
+every frame it spans, else it is a ghost (-1); with split_conflicts, per
+member as in tracklet_labels. So tracklet_labels(ids, offsets, c, q, s) equals
+labels_from_candidates(ids, offsets, *label_candidates(
+tracklet_score_sums(ids, c, q, n), q), n_labels = L, split_conflicts = s).
 
 Args:
     ids: (P,) int tracklet id per point (-1: none); offsets: (T + 1,) frame offsets.
     ptr, labels, scores: the candidates as label_candidates gives them, a row per id.
     n_labels: L, the number of real labels.
+    split_conflicts: resolve conflicts per member rather than per tracklet.
 
 Returns:
     (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.)doc");

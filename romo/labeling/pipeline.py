@@ -503,7 +503,7 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     labels = np.full(P, -1, np.int32)
     ids = np.full(P, -1, np.int64)
     stream = TrackletStream(raw.rate, config.tracklets) if config.use_tracklets else None
-    pool = ScorePool(N + 1, q)
+    pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts)
     done = 0
     for t0, t1, c, f in batches:
         a, b = off[t0], off[t1]

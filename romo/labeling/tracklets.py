@@ -36,6 +36,13 @@ class TrackletConfig:
         steady rotations), body / hand F1 were 92.92 / 86.41 at q = 0, 92.09 / 86.25 at
         0.5, 92.06 / 86.23 at 1 and 92.07 / 86.14 at 2. A wrong member's confidence can
         outweigh several right ones at q >= 1; a vote cannot.
+    split_conflicts: where a tracklet's label is taken in some of its frames (by a
+        tracklet visited before it), it keeps that label in its other frames and its
+        members there take its next candidates (kernels.tracklet_labels); without it
+        the whole tracklet moves to its next candidate free in every frame, or becomes
+        a ghost. With the fourth default model, 5.3 % of the finger points on 8
+        training-split takes were ghosts for that reason alone; on 16 training-split
+        takes splitting raised body / hand F1 from 94.57 / 88.05 to 95.38 / 88.09.
 
     Defaults measured with positions only on the labeled real captures of
     ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s): purity
@@ -50,6 +57,7 @@ class TrackletConfig:
     th_fet: float = 0.5
     lam: float = 0.05
     q: float = 0.0
+    split_conflicts: bool = True
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
@@ -152,11 +160,13 @@ class ScorePool:
     conflicts (kernels.labels_from_candidates) as kernels.tracklet_labels does on the
     whole take's confidences: exactly so, unless a tracklet finds all its kept
     candidates taken (it is then a ghost, where the whole take would give it its
-    next best label).
+    next best label). split_conflicts: conflicts resolved per member, as
+    kernels.tracklet_labels' split_conflicts (TrackletConfig.split_conflicts).
     """
 
-    def __init__(self, n_columns: int, q: float, max_candidates: int = 8):
+    def __init__(self, n_columns: int, q: float, max_candidates: int = 8, split_conflicts: bool = False):
         self.q = q
+        self.split_conflicts = split_conflicts
         self.max_candidates = max_candidates
         self.n_labels = n_columns - 1
         self.open_ids = np.zeros(0, np.int64)  # sorted
@@ -200,4 +210,5 @@ class ScorePool:
         order = np.argsort(tid, kind="stable")
         lab = np.concatenate(rows_label)[order] if rows_label else np.zeros(0, np.int32)
         sc = np.concatenate(rows_score)[order] if rows_score else np.zeros(0, np.float32)
-        return kernels.labels_from_candidates(ids, offsets, np.cumsum(count), lab, sc, self.n_labels)[0]
+        return kernels.labels_from_candidates(ids, offsets, np.cumsum(count), lab, sc, self.n_labels,
+                                              self.split_conflicts)[0]
