@@ -54,6 +54,14 @@ class LabelConfig:
         degrees from the medoid of the hand's rotations within hand_steady_s seconds on
         either side is replaced by that medoid (hands.steady_rotations; 0 s: off).
     body_steady_s, body_steady_deg: the same for the body aligner's rotations.
+    hand_drop_sure_other: a hand net (with a hand aligner) does not see the points its
+        hand aligner leaves out (_sure_other, SURE_OTHER): those the body net surely
+        labels as another body marker, and the other hand's. On 6 training-split takes
+        the points the segmenter routes to a hand net beside its fingers cost it 4.3
+        points of finger accuracy (92.6 % against 96.9 % on the fingers alone), 0.8 of
+        them the other hand's and 0.4 other body markers; on 16 takes dropping these
+        raised body / hand F1 from 95.38 / 88.09 to 95.42 / 88.26 (single frame
+        90.74 / 86.84 -> 90.75 / 87.09).
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
@@ -69,6 +77,7 @@ class LabelConfig:
     hand_steady_deg: float = 40.0
     body_steady_s: float = 0.25
     body_steady_deg: float = 45.0
+    hand_drop_sure_other: bool = True
     refine_alignment: bool = False
     refine_min_confidence: float = 0.5
     use_tracklets: bool = True
@@ -338,6 +347,8 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
             other_hand = weight["right" if side == "left" else "left"] >= SURE_OTHER
             clutter = _sure_other(rows, idx, w[:, 0], rig.wrist_index[side], slot, mask) | other_hand
             R, seen = _aligned_hand_frames(model, src, mask & ~clutter, centre, has)
+            if config.hand_drop_sure_other:
+                keep = keep & ~clutter
             R = steady_rotations(R, seen, int(round(config.hand_steady_s * rate)), config.hand_steady_deg)
             src = np.einsum("bji,bnj->bni", R, src - centre[:, None]).astype(np.float32)
             hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
