@@ -288,11 +288,12 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
 
     full = LabelConfig()
     later_stages = [dataclasses.replace(full, use_tracklets=False), dataclasses.replace(full, resolve_sides=False),
-                    dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, q=1.0))]
+                    dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, q=1.0)),
+                    dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, split_conflicts=False))]
     assert all(c.network_stages() == full.network_stages() for c in later_stages)
     for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0},
                    {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
-                   {"refine_alignment": True}, {"sinkhorn_iters": 5}):
+                   {"refine_alignment": True}, {"sinkhorn_iters": 5}, {"hand_drop_sure_other": False}):
         assert dataclasses.replace(full, **change).network_stages() != full.network_stages()
     take = still_take()
     model = LabelingModel.untrained(staged=True, hand_aligner=True, sizes={"body": (8, 1), "hand": (8, 1), "segmenter": (8, 1)})
@@ -301,8 +302,9 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     monkeypatch.setattr(label_eval, "network_confidences", lambda m, raw, cfg: passes.append(cfg) or real(m, raw, cfg))
     out = label_eval.evaluate(model, [take, take], default_template().layout.parts)
     assert set(out) == set(label_eval.ABLATIONS)
-    # Two network configurations, two takes.
-    assert [(c.hand_steady_s, c.body_steady_s) for c in passes] == [(full.hand_steady_s, full.body_steady_s), (0.0, 0.0)] * 2
+    # Three network configurations, two takes.
+    seen = [(c.hand_steady_s, c.body_steady_s, c.hand_drop_sure_other) for c in passes]
+    assert seen == [(full.hand_steady_s, full.body_steady_s, True), (0.0, 0.0, True), (full.hand_steady_s, full.body_steady_s, False)] * 2
 
 
 def test_label_config_rejects_bad_values():

@@ -3,8 +3,8 @@
 The networks run once per take and network configuration (LabelConfig.network_stages);
 the ablations of the stages after them (thumb-side test, tracklets, labels) work on
 the same confidences and features (labels_from_confidences), so those rows differ
-by those stages alone. The row without steady rotations changes network stages, so
-it costs one more pass. The SOMA-like baseline (one net over whole, unaligned clouds,
+by those stages alone. The rows without steady rotations and with every routed point
+in the hand nets change network stages, so each costs one more pass. The SOMA-like baseline (one net over whole, unaligned clouds,
 single frame) is a separate model, evaluated on the same takes.
 """
 from __future__ import annotations
@@ -25,8 +25,11 @@ ABLATIONS = {
     "without the feature term (lambda=0)": dataclasses.replace(_FULL, use_features=False),
     "q=1": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=1.0)),
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
+    "conflicts per whole tracklet (not split)": dataclasses.replace(
+        _FULL, tracklets=dataclasses.replace(_FULL.tracklets, split_conflicts=False)),
     "without the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=False),
     "without steady rotations (aligners)": dataclasses.replace(_FULL, hand_steady_s=0.0, body_steady_s=0.0),
+    "hand nets see every routed point": dataclasses.replace(_FULL, hand_drop_sure_other=False),
 }
 BASELINE = {"SOMA-like: one net, no align/segment, single frame": dataclasses.replace(_FULL, use_tracklets=False)}
 
