@@ -15,8 +15,8 @@ def invariant_descriptors(points: torch.Tensor, mask: torch.Tensor, n_neighbours
     other valid points (metres; 0 where fewer points exist).
 
     At inference on packed CPU frames the C++ kernel (kernels.distance_descriptors)
-    computes the same values, about 6 times faster than sorting the whole distance
-    matrix in torch (256 frames of 85 points, this machine, measured with training running)."""
+    computes the same values: 24 ms against 45 ms for 256 frames of 85 points at 2
+    threads on the 2-core development machine."""
     if not torch.is_grad_enabled() and packed(points, mask):
         out = kernels.distance_descriptors(points.detach().contiguous().numpy(), n_neighbours, QUANTILES,
                                            mask.sum(1).numpy())
