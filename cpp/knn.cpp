@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <limits>
 #include "nanoflann_compat.h"
+#include <numeric>
 #include <vector>
 
 namespace romo {
@@ -24,10 +25,11 @@ template <class T>
 using FrameTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<T, FrameCloud<T>>,
                                                       FrameCloud<T>, 3, uint32_t>;
 
-// Writes one row of the neighbour rule from candidates holding the min(k, m)
-// nearest as (dist2, index), sorted.
+// Writes one row of the neighbour rule from candidates already holding the
+// min(k, m) nearest as (dist2, index), in any order.
 template <class T>
-void write_row(const std::vector<std::pair<T, int64_t>>& cand, int64_t k, int64_t* idx, T* dist2) {
+void write_row(std::vector<std::pair<T, int64_t>>& cand, int64_t k, int64_t* idx, T* dist2) {
+  std::sort(cand.begin(), cand.end());
   const int64_t found = static_cast<int64_t>(cand.size());
   for (int64_t s = 0; s < k; ++s) {
     const auto& c = cand[std::min(s, found - 1)];
@@ -42,33 +44,6 @@ void fill_padding(int64_t rows, int64_t k, int64_t* idx, T* dist2) {
   std::fill(dist2, dist2 + rows * k, std::numeric_limits<T>::infinity());
 }
 
-// The neighbour rule's row from one point's squared distances `row` (m,) to the
-// frame's valid points: the min(k, m) smallest by (distance, index), sorted, then
-// the farthest repeated. The kk-th smallest distance by nth_element on a copy of
-// the distances, then one pass in index order takes those below it and, of those
-// equal to it, the first by index (the rule's tie order): 3x faster at m ~ 85 than
-// an indirect partial_sort.
-template <class T>
-void select_row(const T* row, int64_t m, int64_t k, std::vector<T>& scratch,
-                std::vector<std::pair<T, int64_t>>& cand, int64_t* idx, T* dist2) {
-  const int64_t kk = std::min(k, m);
-  scratch.assign(row, row + m);
-  std::nth_element(scratch.begin(), scratch.begin() + (kk - 1), scratch.end());
-  const T kth = scratch[kk - 1];
-  int64_t below = 0;
-  for (int64_t j = 0; j < m; ++j) below += row[j] < kth;
-  int64_t ties = kk - below;
-  cand.clear();
-  for (int64_t j = 0; j < m; ++j)
-    if (row[j] < kth || (row[j] == kth && ties-- > 0)) cand.emplace_back(row[j], j);
-  std::sort(cand.begin(), cand.end());
-  write_row(cand, k, idx, dist2);
-}
-
-// Frames up to this many points search by brute force (m^2 / 2 distances); larger
-// ones build a k-d tree.
-constexpr int64_t kBruteForceMax = 256;
-
 }  // namespace
 
 template <class T>
@@ -81,32 +56,19 @@ void knn_positions(const T* points, int64_t B, int64_t n, const int64_t* counts,
     T* d_b = dist2 + b * n * k;
     fill_padding(n - m, k, idx_b + m * k, d_b + m * k);
     if (m == 0) continue;
-    const T* P = points + b * n * 3;
-    std::vector<std::pair<T, int64_t>> cand;
-    std::vector<T> scratch;
-    if (m <= kBruteForceMax) {
-      std::vector<T> D(static_cast<size_t>(m * m), T(0));
-      for (int64_t i = 0; i < m; ++i)
-        for (int64_t j = i + 1; j < m; ++j) {
-          const T dx = P[3 * i] - P[3 * j], dy = P[3 * i + 1] - P[3 * j + 1], dz = P[3 * i + 2] - P[3 * j + 2];
-          D[i * m + j] = D[j * m + i] = dx * dx + dy * dy + dz * dz;
-        }
-      for (int64_t i = 0; i < m; ++i) select_row(D.data() + i * m, m, k, scratch, cand, idx_b + i * k, d_b + i * k);
-      continue;
-    }
-    FrameCloud<T> cloud{P, static_cast<size_t>(m)};
+    FrameCloud<T> cloud{points + b * n * 3, static_cast<size_t>(m)};
     FrameTree<T> tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
     tree.buildIndex();
     const size_t kk = static_cast<size_t>(std::min(k, m));
     std::vector<uint32_t> found_idx(kk);
     std::vector<T> found_d(kk);
+    std::vector<std::pair<T, int64_t>> cand;
     for (int64_t i = 0; i < m; ++i) {
       nanoflann::KNNResultSet<T, uint32_t> rs(kk);
       rs.init(found_idx.data(), found_d.data());
       tree.findNeighbors(rs, cloud.pts + 3 * i, SearchParams());
       cand.clear();
       for (size_t s = 0; s < rs.size(); ++s) cand.emplace_back(found_d[s], int64_t(found_idx[s]));
-      std::sort(cand.begin(), cand.end());
       write_row(cand, k, idx_b + i * k, d_b + i * k);
     }
   }
@@ -131,9 +93,18 @@ void knn_features(const T* features, int64_t B, int64_t n, int64_t d, const int6
       D(i, i) = 0;
       for (int64_t j = i + 1; j < m; ++j) D(i, j) = D(j, i) = (X.row(i) - X.row(j)).squaredNorm();
     }
-    std::vector<std::pair<T, int64_t>> cand;
-    std::vector<T> scratch;
-    for (int64_t i = 0; i < m; ++i) select_row(D.data() + i * m, m, k, scratch, cand, idx_b + i * k, d_b + i * k);
+    const int64_t kk = std::min(k, m);
+    std::vector<int64_t> order(m);
+    std::vector<std::pair<T, int64_t>> cand(kk);
+    for (int64_t i = 0; i < m; ++i) {
+      std::iota(order.begin(), order.end(), int64_t(0));
+      const T* row = D.data() + i * m;
+      std::partial_sort(order.begin(), order.begin() + kk, order.end(), [row](int64_t a, int64_t c) {
+        return row[a] < row[c] || (row[a] == row[c] && a < c);
+      });
+      for (int64_t s = 0; s < kk; ++s) cand[s] = {row[order[s]], order[s]};
+      write_row(cand, k, idx_b + i * k, d_b + i * k);
+    }
   }
 }
 

@@ -40,8 +40,7 @@ def test_features_match_naive(rng, dtype, rtol):
     check_against_naive(idx, d, x, 16, counts, rtol)
 
 
-def test_large_frames_take_the_tree_and_match_naive(rng):
-    # Frames over 256 points search a k-d tree instead of all pairs: the same rule.
+def test_large_frames_match_naive(rng):
     x = rng.normal(size=(2, 400, 3))
     counts = np.array([400, 257])
     idx, d = knn_positions(x, 12, counts)
