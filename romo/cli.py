@@ -74,7 +74,7 @@ def _train(args: argparse.Namespace) -> int:
                              grad_clip=args.grad_clip, hand_placement=args.hand_placement, hand_frame=args.hand_frame,
                              hand_noise_deg=args.hand_noise_deg, init_from=args.init_from,
                              body_finger_share=args.body_finger_share, hand_wrist_share=args.hand_wrist_share,
-                             hand_ghost_share=args.hand_ghost_share)
+                             hand_ghost_share=args.hand_ghost_share, hand_wrist_labels=args.hand_wrist_labels)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -211,6 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="hand task: probability of keeping each of the hand's wrist and hand-back markers, as nulls")
     train.add_argument("--hand-ghost-share", type=float, default=0.5,
                        help="hand task: share of the ghosts near the hand kept in its clouds")
+    train.add_argument("--hand-wrist-labels", action="store_true",
+                       help="hand task: label the hand's wrist and hand-back markers too (4 more labels)")
     train.add_argument("--init-from", help="start from this checkpoint's weights (same task and size): fine-tuning")
     train.add_argument("--hand-frame", default="wrist", choices=["wrist", "own", "body"],
                        help="hand net: hand frames from the wrist markers, their rotation with each hand centred on itself (own: for a hand aligner), or the aligned body frame (see docs/labeling.md)")

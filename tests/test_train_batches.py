@@ -81,6 +81,15 @@ def test_self_centred_hand_batches_and_hand_aligner_batches(rng):
     assert (hm1.sum(1) == hm0.sum(1) + 4).all() and ((hl1 == -1) & hm1).sum(1).tolist() == [4] * 16
     fingers1 = hp1[hm1 & (hl1 >= 0)]
     np.testing.assert_allclose(fingers1, hp0[hm0], atol=1e-6)
+    # As labels (wrist_labels): the same points, the 4 markers now labels 10..13 in
+    # HandRig.wrist_index order, each at its rest place about the fingers' centre.
+    hp2, hm2, hl2 = hand_batch(fb, rig, np.random.default_rng(seed), wrist_share=1.0, wrist_labels=True, **kw)
+    np.testing.assert_array_equal(hm2, hm1)
+    np.testing.assert_array_equal(np.where(hl2 >= 10, -1, hl2), hl1)
+    assert [sorted(row[m].tolist()) for row, m in zip(hl2, hm2)] == [list(range(14))] * 16
+    rest_all = t.layout.rest_positions
+    for j, marker in enumerate(rig.wrist_index["right"]):
+        np.testing.assert_allclose(hp2[8:][hl2[8:] == 10 + j], np.broadcast_to(rest_all[marker] - rest.mean(0), (8, 3)), atol=1e-4)
     # The hand aligner's samples: the points near each hand, centred on its fingers,
     # and the rotation that takes them to the rest hand frame.
     ap, am, R = hand_align_batch(fb, rig, rng, radius=0.17, centre_noise=0.0, other_keep=1.0)

@@ -91,3 +91,19 @@ def test_a_run_can_start_from_another_runs_weights(shared_data, tmp_path):
         train_labeler(dataclasses.replace(cfg, task="segmenter"), shared_data, tmp_path / "c", max_bodies=2)
     with pytest.raises(ValueError, match="do not fit"):
         train_labeler(dataclasses.replace(cfg, width=8), shared_data, tmp_path / "d", max_bodies=2)
+
+
+@pytest.mark.shared_data
+def test_a_hand_run_with_wrist_labels_starts_from_one_without(shared_data, tmp_path):
+    hand = dataclasses.replace(TINY, task="hand", hand_frame="own", hand_wrist_share=1.0, steps=2)
+    train_labeler(hand, shared_data, tmp_path / "a", max_bodies=2, log=lambda _: None)
+    first = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)["model"]
+    assert first["labels"].shape[0] == 10
+    cfg = dataclasses.replace(hand, steps=1, lr=1e-12, hand_wrist_labels=True, init_from=str(tmp_path / "a" / "checkpoint.pt"))
+    train_labeler(cfg, shared_data, tmp_path / "b", max_bodies=2, log=lambda _: None)
+    grown = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["model"]
+    assert grown["labels"].shape[0] == 14
+    torch.testing.assert_close(grown["labels"][:10], first["labels"], rtol=1e-4, atol=1e-6)
+    for k, v in first.items():
+        if k != "labels":
+            torch.testing.assert_close(grown[k], v, rtol=1e-4, atol=1e-6)

@@ -94,6 +94,12 @@ class LabelingModel:
         return self.configs.get("hand", {}).get("hand_frame", "wrist")
 
     @property
+    def hand_wrist_labels(self) -> bool:
+        """Whether the hand net labels its hand's wrist and hand-back markers too
+        (LabelerTrainConfig.hand_wrist_labels; pipeline._mix_hand_part)."""
+        return bool(self.configs.get("hand", {}).get("hand_wrist_labels", False))
+
+    @property
     def body_sees_fingers(self) -> bool:
         """Whether the body net was trained on whole clouds (body_finger_share 1), fingers as
         nulls: the pipeline then gives it every point (pipeline._segment_and_body)."""
@@ -138,10 +144,11 @@ class LabelingModel:
 
     @classmethod
     def untrained(cls, staged: bool = True, aligner: bool = True, sizes: dict | None = None, seed: int = 0,
-                  hand_aligner: bool = False) -> LabelingModel:
+                  hand_aligner: bool = False, hand_wrist_labels: bool = False) -> LabelingModel:
         """A model of freshly initialised networks (for tests and speed measurements).
         sizes: {net name: (width, depth)}, defaults as `romo train` would make them.
-        hand_aligner: staged with a hand aligner (and a hand net in self-centred hand frames)."""
+        hand_aligner: staged with a hand aligner (and a hand net in self-centred hand frames).
+        hand_wrist_labels: a hand net that labels the wrist and hand-back markers too."""
         import torch
 
         from romo.train.loop import LabelerTrainConfig, build_model
@@ -153,6 +160,8 @@ class LabelingModel:
         for name in wanted:
             width, depth = sizes[name]
             own = {"hand_frame": "own"} if name == "hand" and hand_aligner else {}
+            if name == "hand" and hand_wrist_labels:
+                own["hand_wrist_labels"] = True
             cfg = LabelerTrainConfig(task="labeler" if name == "whole" else name, width=width, depth=depth, **own)
             nets[name] = build_model(cfg).eval()
             configs[name] = dataclasses.asdict(cfg)

@@ -380,24 +380,29 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
         for k in (0, 1):
             sel = side == k
             first = n_body + k * n_finger
-            _mix_hand_part(conf, idx[sel], w[sel, 0], rows[sel], body_rows if not model.body_sees_fingers else None, first)
+            _mix_hand_part(conf, idx[sel], w[sel, 0], rows[sel], body_rows if not model.body_sees_fingers else None, first,
+                           n_finger, rig.wrist_index[("left", "right")[k]] if model.hand_wrist_labels else None)
             feats[idx[sel], d_body + k * d_hand:d_body + (k + 1) * d_hand] = f[sel]
     total = conf.sum(1, keepdims=True)
     return conf / np.maximum(total, 1e-12), feats
 
 
 def _mix_hand_part(conf: np.ndarray, idx: np.ndarray, weight: np.ndarray, hand_rows: np.ndarray,
-                   body_rows: np.ndarray | None, first: int) -> None:
+                   body_rows: np.ndarray | None, first: int, n_finger: int, wrist_columns=None) -> None:
     """Adds one hand's share to the mixture conf (V, L + 1), in place: the points idx (H,)
-    with P(this hand) weight (H,) and the hand net's confidences hand_rows (H, F + 1)
-    give weight x P(finger) to the F finger columns from `first`. The hand net's
-    dustbin says "not a finger of this hand", so its share weight x P(dustbin) goes
-    back to the body part, spread as the body net's own confidences body_rows (V, 54)
-    (labels and its ghost dustbin; zero for a point the body net did not see).
+    with P(this hand) weight (H,) and the hand net's confidences hand_rows (H, F + 1),
+    or (H, F + 5) with its wrist labels, give weight x P(finger) to the F = n_finger
+    finger columns from `first` (and weight x P(wrist marker) to the body columns
+    wrist_columns (4,), the hand's IWR, OWR, IHAND, OHAND). The hand net's dustbin says
+    "not a label of this hand", so its share weight x P(dustbin) goes back to the body
+    part, spread as the body net's own confidences body_rows (V, 54) (labels and its
+    ghost dustbin; zero for a point the body net did not see).
     body_rows None: the share is dropped (a body net that saw every point already
     weighs its own labels alone)."""
-    F = hand_rows.shape[1] - 1
-    conf[idx, first:first + F] = weight[:, None] * hand_rows[:, :-1]
+    F = n_finger
+    conf[idx, first:first + F] = weight[:, None] * hand_rows[:, :F]
+    if wrist_columns is not None:
+        conf[idx[:, None], np.asarray(wrist_columns)[None, :]] += weight[:, None] * hand_rows[:, F:F + len(wrist_columns)]
     if body_rows is not None:
         back = (weight * hand_rows[:, -1])[:, None] * body_rows[idx]
         conf[idx, :body_rows.shape[1] - 1] += back[:, :-1]

@@ -118,7 +118,7 @@ def hand_align_batch(fb: FrameBatch, rig, rng: np.random.Generator, radius: floa
 
 def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float = 3.0, ghost_share: float = 0.5,
                ghost_radius: float = 0.04, leak: float = 0.01, frame: str = "wrist", body_noise_deg: float = 10.0,
-               centre_noise: float = 0.01, wrist_share: float = 0.0):
+               centre_noise: float = 0.01, wrist_share: float = 0.0, wrist_labels: bool = False):
     """The hand net's input, two samples per frame (left mirrored, then right): a hand's
     finger points, plus a share of the ghosts whose nearest marker point is of that hand
     (within ghost_radius metres) and a share `leak` of other points within 15 cm, in the hand frame
@@ -129,7 +129,8 @@ def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float =
     wrist_share: the probability that each of the hand's own wrist and hand-back
     markers (IWR, OWR, IHAND, OHAND) is kept, as a null (the segmenter sends many of
     them to the hand nets); they do not move the hand's centre ("own"). Frames "wrist" and
-    "own" only.
+    "own" only. wrist_labels: those markers, when kept, are labels F..F+3 (in the order
+    of HandRig.wrist_index) instead of nulls.
 
     frame="own": the hand frame's rotation (with its error of std noise_deg, as a hand
     aligner leaves it), but each cloud centred on the mean of its kept points (moved by
@@ -179,11 +180,16 @@ def hand_batch(fb: FrameBatch, rig, rng: np.random.Generator, noise_deg: float =
         if frame == "own":
             own = np.where(keep[..., None], local, 0).sum(1) / np.maximum(keep.sum(1), 1)[:, None]
             local = (local - (own + rng.normal(0, centre_noise, own.shape))[:, None]).astype(np.float32)
+        wrist_markers = np.asarray(rig.wrist_index[side])
         if wrist_share > 0:  # drawn only then: batches without it stay as they were
-            wrist = np.isin(fb.labels, rig.wrist_index[side]) & (rng.random((B, n)) < wrist_share)
+            wrist = np.isin(fb.labels, wrist_markers) & (rng.random((B, n)) < wrist_share)
             keep |= fb.mask & ok[:, None] & wrist
         first = rig.finger_index[side][0]
         labels = np.where(fb.parts == part, fb.labels - first, -1)
+        if wrist_labels:
+            F = len(rig.finger_index[side])
+            for j, m in enumerate(wrist_markers):
+                labels = np.where(fb.labels == m, F + j, labels)
         outs.append((np.where(keep[..., None], local, 0), keep, labels))
     local = np.concatenate([o[0] for o in outs])
     keep = np.concatenate([o[1] for o in outs])

@@ -64,6 +64,11 @@ class LabelerTrainConfig:
     hand_noise_deg: std of the hand frame's rotation error in the hand task, degrees.
     hand_wrist_share: the hand task's probability of keeping each of the hand's wrist and
         hand-back markers in its cloud, as a null (see hand_batch's wrist_share).
+    hand_wrist_labels: the hand task labels its hand's wrist and hand-back markers (IWR,
+        OWR, IHAND, OHAND) as 4 more labels instead of nulls (hand_batch's wrist_labels);
+        the pipeline adds the hand net's confidences for them to the body net's. A run
+        with them may start from a hand checkpoint without (init_from): the first 10
+        label embeddings come from it.
     hand_ghost_share: the hand task's share of the ghosts near the hand (nearest marker of
         that hand, within 4 cm) kept in its cloud (hand_batch's ghost_share). The pipeline
         routes nearly all of them to the hand net: at 0.5 the ghosts it saw cost it 2.4
@@ -93,6 +98,7 @@ class LabelerTrainConfig:
     body_finger_share: float = 0.02
     hand_wrist_share: float = 0.0
     hand_ghost_share: float = 0.5
+    hand_wrist_labels: bool = False
     init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
@@ -182,7 +188,8 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
         arrays = body_batch(b, rng, cfg.align_noise_deg, leak=cfg.body_finger_share)
     elif cfg.task == "hand":
         arrays = hand_batch(b, source.hand_rig, rng, noise_deg=cfg.hand_noise_deg, frame=cfg.hand_frame,
-                            wrist_share=cfg.hand_wrist_share, ghost_share=cfg.hand_ghost_share)
+                            wrist_share=cfg.hand_wrist_share, ghost_share=cfg.hand_ghost_share,
+                            wrist_labels=cfg.hand_wrist_labels)
     elif cfg.task == "hand_aligner":
         arrays = hand_align_batch(b, source.hand_rig, rng)
     else:
@@ -237,7 +244,15 @@ def build_model(cfg: LabelerTrainConfig):
         return AlignmentNet(cfg.width, cfg.depth, cfg.k, axes=(0, 1) if cfg.task == "hand_aligner" else (1, 2))
     if cfg.task == "segmenter":
         return SegmentationNet(cfg.width, cfg.depth, cfg.k)
-    return LabelerNet(N_LABELS[cfg.task], cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
+    return LabelerNet(n_labels(cfg), cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
+
+
+WRIST_LABELS = 4  # a hand's IWR, OWR, IHAND, OHAND (HandRig.wrist_index)
+
+
+def n_labels(cfg: LabelerTrainConfig) -> int:
+    """The labels of a labeling task's net (the hand's wrist markers too with hand_wrist_labels)."""
+    return N_LABELS[cfg.task] + (WRIST_LABELS if cfg.task == "hand" and cfg.hand_wrist_labels else 0)
 
 
 def _loss(model, batch, cfg: LabelerTrainConfig) -> torch.Tensor:
@@ -300,8 +315,15 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
         init = torch.load(cfg.init_from, map_location="cpu", weights_only=False)
         if init.get("config", {}).get("task") != cfg.task:
             raise ValueError(f"{cfg.init_from}: not a {cfg.task!r} checkpoint to start from")
+        weights = dict(init["model"])
+        old = weights.get("labels")
+        if cfg.task == "hand" and cfg.hand_wrist_labels and old is not None and old.shape[0] == N_LABELS["hand"]:
+            # A hand net without the wrist labels: its label embeddings fill the first rows.
+            grown = model.labels.detach().clone()
+            grown[: old.shape[0]] = old
+            weights["labels"] = grown
         try:
-            model.load_state_dict(init["model"])
+            model.load_state_dict(weights)
         except RuntimeError as e:
             raise ValueError(f"{cfg.init_from}: its weights do not fit this network ({str(e).splitlines()[0]})") from None
         log(f"initialised from {cfg.init_from} (step {init.get('step')})")
