@@ -188,11 +188,13 @@ def test_hand_labels_need_the_hand_frames():
     assert (out.point_labels[hands] != take.labels[hands]).mean() > 0.5
 
 
-@pytest.mark.parametrize("staged", [True, False])
-def test_untrained_models_keep_the_output_contract(staged, tmp_path):
+@pytest.mark.parametrize("staged, wrist_labels", [(True, False), (True, True), (False, False)])
+def test_untrained_models_keep_the_output_contract(staged, wrist_labels, tmp_path):
     take = still_take(frames=30)
     raw = RawTake(take.points, take.offsets, take.rate)
-    model = LabelingModel.untrained(staged=staged, sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=staged)
+    model = LabelingModel.untrained(staged=staged, sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=staged,
+                                    hand_wrist_labels=wrist_labels)
+    assert model.hand_wrist_labels == wrist_labels
     nets = [getattr(model, n) for n in ("body", "hand", "whole") if getattr(model, n) is not None]
     with torch.no_grad():
         for net in nets:
@@ -207,6 +209,7 @@ def test_untrained_models_keep_the_output_contract(staged, tmp_path):
         assert len(pairs) == len(set(pairs)) and real.any()  # no label twice in a frame
         assert np.isfinite(out.point_confidence).all()
     model.save(tmp_path / "m.pt")
+    assert load_model(tmp_path / "m.pt").hand_wrist_labels == wrist_labels
     again = label_take(raw, load_model(tmp_path / "m.pt"), LabelConfig(batch_frames=7))
     np.testing.assert_array_equal(again.point_labels, label_take(raw, model, LabelConfig(batch_frames=7)).point_labels)
 
@@ -590,7 +593,7 @@ def test_a_hand_nets_dustbin_share_goes_back_to_the_body_nets_answer():
     conf = np.zeros((5, 74), np.float32)
     conf[:, :53], conf[:, 73] = 0.5 * body_rows[:, :-1], 0.5 * body_rows[:, -1]  # P(body) 0.5
     before = conf.copy()
-    _mix_hand_part(conf, idx, w, hand_rows, body_rows, first=63)
+    _mix_hand_part(conf, idx, w, hand_rows, body_rows, first=63, n_finger=10)
     for j, i in enumerate(idx):
         np.testing.assert_allclose(conf[i, 63:73], w[j] * hand_rows[j, :-1], rtol=1e-6)
         back = w[j] * hand_rows[j, -1]
@@ -600,6 +603,19 @@ def test_a_hand_nets_dustbin_share_goes_back_to_the_body_nets_answer():
     np.testing.assert_array_equal(conf[[1, 4]], before[[1, 4]])
     # Without the body net's own answer (it saw every point): the share is dropped.
     conf = before.copy()
-    _mix_hand_part(conf, idx, w, hand_rows, None, first=53)
+    _mix_hand_part(conf, idx, w, hand_rows, None, first=53, n_finger=10)
     np.testing.assert_array_equal(conf[:, :53], before[:, :53])
     np.testing.assert_allclose(conf[idx, 53:63], w[:, None] * hand_rows[:, :-1], rtol=1e-6)
+    # A hand net with the wrist labels (10 fingers, IWR, OWR, IHAND, OHAND, dustbin): its
+    # wrist-marker confidences add to those body columns, the rest as before.
+    wrist_rows = rng.dirichlet(np.ones(15), 3).astype(np.float32)
+    wrist_cols = np.array([20, 21, 22, 23])
+    conf = before.copy()
+    _mix_hand_part(conf, idx, w, wrist_rows, body_rows, first=63, n_finger=10, wrist_columns=wrist_cols)
+    for j, i in enumerate(idx):
+        back = w[j] * wrist_rows[j, -1]
+        np.testing.assert_allclose(conf[i, 63:73], w[j] * wrist_rows[j, :10], rtol=1e-6)
+        want = (0.5 + back) * body_rows[i, :-1]
+        want[wrist_cols] += w[j] * wrist_rows[j, 10:14]
+        np.testing.assert_allclose(conf[i, :53], want, rtol=1e-5)
+        np.testing.assert_allclose(conf[i].sum(), 0.5 + w[j], rtol=1e-5)
