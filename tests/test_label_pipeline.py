@@ -296,7 +296,8 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     assert all(c.network_stages() == full.network_stages() for c in later_stages)
     for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0},
                    {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
-                   {"refine_alignment": True}, {"sinkhorn_iters": 5}, {"hand_drop_sure_other": False}):
+                   {"refine_alignment": True}, {"sinkhorn_iters": 5}, {"hand_drop_sure_other": False},
+                   {"hand_wrist_weight": 0.0}):
         assert dataclasses.replace(full, **change).network_stages() != full.network_stages()
     take = still_take()
     model = LabelingModel.untrained(staged=True, hand_aligner=True, sizes={"body": (8, 1), "hand": (8, 1), "segmenter": (8, 1)})
@@ -305,9 +306,10 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     monkeypatch.setattr(label_eval, "network_confidences", lambda m, raw, cfg: passes.append(cfg) or real(m, raw, cfg))
     out = label_eval.evaluate(model, [take, take], default_template().layout.parts)
     assert set(out) == set(label_eval.ABLATIONS)
-    # Three network configurations, two takes.
-    seen = [(c.hand_steady_s, c.body_steady_s, c.hand_drop_sure_other) for c in passes]
-    assert seen == [(full.hand_steady_s, full.body_steady_s, True), (0.0, 0.0, True), (full.hand_steady_s, full.body_steady_s, False)] * 2
+    # Four network configurations, two takes.
+    seen = [(c.hand_steady_s, c.body_steady_s, c.hand_drop_sure_other, c.hand_wrist_weight) for c in passes]
+    h, b, w = full.hand_steady_s, full.body_steady_s, full.hand_wrist_weight
+    assert seen == [(h, b, True, w), (0.0, 0.0, True, w), (h, b, False, w), (h, b, True, 0.0)] * 2
 
 
 def test_label_config_rejects_bad_values():
@@ -315,7 +317,7 @@ def test_label_config_rejects_bad_values():
                 {"route_threshold": float("nan")}, {"hand_min_confidence": -0.1}, {"hand_max_rms": 0.0},
                 {"hand_steady_s": -0.1}, {"hand_steady_s": float("inf")}, {"hand_steady_deg": 181.0},
                 {"body_steady_s": -1.0}, {"body_steady_deg": -1.0}, {"dustbin_weight": 0.0},
-                {"dustbin_weight": float("nan")},
+                {"dustbin_weight": float("nan")}, {"hand_wrist_weight": 1.5}, {"hand_wrist_weight": float("nan")},
                 {"refine_min_confidence": 2.0}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)
@@ -619,3 +621,27 @@ def test_a_hand_nets_dustbin_share_goes_back_to_the_body_nets_answer():
         want[wrist_cols] += w[j] * wrist_rows[j, 10:14]
         np.testing.assert_allclose(conf[i, :53], want, rtol=1e-5)
         np.testing.assert_allclose(conf[i].sum(), 0.5 + w[j], rtol=1e-5)
+
+
+def test_wrist_routing_sends_the_body_nets_wrist_markers_near_a_hand_to_it():
+    from romo.labeling.pipeline import HAND_RADIUS, _wrist_routing
+
+    # One frame of 4 points: a routed finger, a wrist marker near the hand (body net:
+    # 0.7 on the wrist columns), the same far from the hand, and a near point the body
+    # net gives elsewhere.
+    mask = np.ones((1, 4), bool)
+    slot = np.arange(4)[None]
+    local = np.array([[[0.02, 0, 0], [0.08, 0, 0], [HAND_RADIUS + 0.05, 0, 0], [0.05, 0, 0]]], np.float32)
+    rows = np.zeros((4, 54), np.float32)
+    wrist = np.array([25, 26, 27, 28])
+    rows[1, 25], rows[1, 27] = 0.4, 0.3
+    rows[2, 26] = 0.9
+    rows[3, 3], rows[3, 25] = 0.8, 0.1
+    keep = np.array([[True, False, False, False]])
+    weight = np.array([[0.9, 0.1, 0.0, 0.05]], np.float32)
+    k, w = _wrist_routing(keep, weight, local, np.array([True]), rows, np.arange(4), slot, mask, wrist, 0.8)
+    assert k.tolist() == [[True, True, False, False]]
+    np.testing.assert_allclose(w, [[0.9, 0.8, 0.0, 0.05]])
+    # A frame without a hand centre routes nothing more.
+    k, _ = _wrist_routing(keep, weight, local, np.array([False]), rows, np.arange(4), slot, mask, wrist, 0.8)
+    assert k.tolist() == keep.tolist()

@@ -3,8 +3,9 @@
 The networks run once per take and network configuration (LabelConfig.network_stages);
 the ablations of the stages after them (thumb-side test, tracklets, labels) work on
 the same confidences and features (labels_from_confidences), so those rows differ
-by those stages alone. The rows without steady rotations and with every routed point
-in the hand nets change network stages, so each costs one more pass. The SOMA-like baseline (one net over whole, unaligned clouds,
+by those stages alone. The rows without steady rotations, with every routed point in
+the hand nets and without the wrist routing change network stages, so each costs one
+more pass (the last is the full model's again unless the hand net has wrist labels). The SOMA-like baseline (one net over whole, unaligned clouds,
 single frame) is a separate model, evaluated on the same takes.
 """
 from __future__ import annotations
@@ -30,6 +31,7 @@ ABLATIONS = {
     "without the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=False),
     "without steady rotations (aligners)": dataclasses.replace(_FULL, hand_steady_s=0.0, body_steady_s=0.0),
     "hand nets see every routed point": dataclasses.replace(_FULL, hand_drop_sure_other=False),
+    "hand nets see no unrouted wrist marker": dataclasses.replace(_FULL, hand_wrist_weight=0.0),
 }
 BASELINE = {"SOMA-like: one net, no align/segment, single frame": dataclasses.replace(_FULL, use_tracklets=False)}
 

@@ -62,6 +62,13 @@ class LabelConfig:
         them the other hand's and 0.4 other body markers; on 16 takes dropping these
         raised body / hand F1 from 95.38 / 88.09 to 95.42 / 88.26 (single frame
         90.74 / 86.84 -> 90.75 / 87.09).
+    hand_wrist_weight: with a hand net that labels the wrist and hand-back markers
+        (LabelingModel.hand_wrist_labels), the points near a hand the body net takes
+        for one of them go to that hand net too, weighing at least this much there
+        (_wrist_routing); 0: off. With a first wrist-label hand net (hand_wl1 halfway
+        through its run) on 16 training-split takes, body / hand F1 were 96.27 / 88.35
+        at 0, 96.57 / 89.30 at 0.3, 97.00 / 89.61 at 0.6, 97.10 / 89.72 at 0.8 and
+        96.99 / 89.66 at 1.
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
@@ -78,6 +85,7 @@ class LabelConfig:
     body_steady_s: float = 0.25
     body_steady_deg: float = 45.0
     hand_drop_sure_other: bool = True
+    hand_wrist_weight: float = 0.8
     refine_alignment: bool = False
     refine_min_confidence: float = 0.5
     use_tracklets: bool = True
@@ -100,6 +108,7 @@ class LabelConfig:
             "body_steady_s": (self.body_steady_s, ">= 0 seconds", 0 <= self.body_steady_s < np.inf),
             "body_steady_deg": (self.body_steady_deg, "in [0, 180] degrees", 0 <= self.body_steady_deg <= 180),
             "dustbin_weight": (self.dustbin_weight, "> 0", 0 < self.dustbin_weight < np.inf),
+            "hand_wrist_weight": (self.hand_wrist_weight, "in [0, 1]", 0 <= self.hand_wrist_weight <= 1),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -208,6 +217,27 @@ def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.nd
         with torch.no_grad():
             R[rows] = rotation(model.hand_aligner(torch.from_numpy(hp), torch.from_numpy(hm))).numpy()
     return R, rows
+
+
+WRIST_ROUTE_CONFIDENCE = 0.2  # the body net's confidence on a hand's wrist markers that routes a point to that hand net
+
+
+def _wrist_routing(keep: np.ndarray, weight: np.ndarray, local: np.ndarray, has: np.ndarray, rows: np.ndarray,
+                   idx: np.ndarray, slot: np.ndarray, mask: np.ndarray, wrist: np.ndarray, min_weight: float):
+    """The points (B, n) a hand net with wrist labels sees, and their weights (B, n): besides
+    `keep` (routed by the segmenter, weights P(hand)), every valid point within
+    HAND_RADIUS of the hand's centre (local: in the hand frame about it; has (B,): the
+    frame has a centre) to which the body net gives at least WRIST_ROUTE_CONFIDENCE
+    summed over this hand's wrist and hand-back markers `wrist` (4,), with a weight of
+    at least min_weight: the segmenter's body class would otherwise keep most wrist
+    markers from the net that sees them beside the fingers (_mix_hand_part then weighs
+    the two nets' answers by these weights). rows (V_b, 54): the body net's confidences
+    of the valid points idx (V_b,); slot (B, n) each valid point's index."""
+    wristy = np.zeros(int(mask.sum()), np.float32)
+    wristy[idx] = rows[:, wrist].sum(1)
+    wristy = np.where(mask, wristy[np.maximum(slot, 0)], 0)
+    near = mask & has[:, None] & (np.linalg.norm(local, axis=-1) < HAND_RADIUS) & (wristy >= WRIST_ROUTE_CONFIDENCE)
+    return keep | near, np.where(near, np.maximum(weight, min_weight), weight).astype(np.float32)
 
 
 def _sure_other(rows: np.ndarray, idx: np.ndarray, weight: np.ndarray, wrist: np.ndarray, slot: np.ndarray,
@@ -351,7 +381,11 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
                 keep = keep & ~clutter
             R = steady_rotations(R, seen, int(round(config.hand_steady_s * rate)), config.hand_steady_deg)
             src = np.einsum("bji,bnj->bni", R, src - centre[:, None]).astype(np.float32)
-            hp, hm, hs, hw = repack(src, keep, slot, weight[side], fill=(0, -1, 0))
+            hand_weight_side = weight[side]
+            if model.hand_wrist_labels and config.hand_wrist_weight > 0:
+                keep, hand_weight_side = _wrist_routing(keep, hand_weight_side, src, has, rows, idx, slot, mask,
+                                                        rig.wrist_index[side], config.hand_wrist_weight)
+            hp, hm, hs, hw = repack(src, keep, slot, hand_weight_side, fill=(0, -1, 0))
             hand_in.append(hp)
         else:
             if hand_frame == "body":  # the hand net was trained on aligned clouds centred on themselves
