@@ -68,7 +68,8 @@ class LabelConfig:
         (_wrist_routing); 0: off. With a first wrist-label hand net (hand_wl1 halfway
         through its run) on 16 training-split takes, body / hand F1 were 96.27 / 88.35
         at 0, 96.57 / 89.30 at 0.3, 97.00 / 89.61 at 0.6, 97.10 / 89.72 at 0.8 and
-        96.99 / 89.66 at 1.
+        96.99 / 89.66 at 1; with the finished hand_wl1: 96.27 / 89.46 at 0, 96.97 / 90.30
+        at 0.6, 97.07 / 90.39 at 0.8, 97.08 / 90.40 at 1.
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
