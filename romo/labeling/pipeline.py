@@ -63,7 +63,7 @@ class LabelConfig:
         raised body / hand F1 from 95.38 / 88.09 to 95.42 / 88.26 (single frame
         90.74 / 86.84 -> 90.75 / 87.09).
     hand_wrist_weight: with a hand net that labels the wrist and hand-back markers
-        (LabelingModel.hand_wrist_labels), the points near a hand the body net takes
+        (LabelingModel.hand_wrist_labels; hand frames from a hand aligner), the points near a hand the body net takes
         for one of them go to that hand net too, weighing at least this much there
         (_wrist_routing); 0: off. With a first wrist-label hand net (hand_wl1 halfway
         through its run) on 16 training-split takes, body / hand F1 were 96.27 / 88.35
@@ -331,8 +331,10 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     Routing is soft: a point goes to every part net whose segmentation probability is
     over config.route_threshold, and its confidences are the mixture
     P(label) = sum over parts of P(part) P(label | part). The body net's dustbin stands
-    for ghosts (it is trained with them); a hand net's dustbin only says "not a finger of
-    this hand", so its share goes back to the body net's answer (_mix_hand_part).
+    for ghosts (it is trained with them); a hand net's dustbin only says "not a label of
+    this hand", so its share goes back to the body net's answer (_mix_hand_part). A hand
+    net with wrist labels also sees the points the body net takes for its hand's wrist
+    and hand-back markers (_wrist_routing, config.hand_wrist_weight).
     Points on the wrist and the back of the hand, where body and hand meet, are thus
     labeled by both nets rather than lost to one.
     """

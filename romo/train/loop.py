@@ -73,6 +73,9 @@ class LabelerTrainConfig:
         that hand, within 4 cm) kept in its cloud (hand_batch's ghost_share). The pipeline
         routes nearly all of them to the hand net: at 0.5 the ghosts it saw cost it 2.4
         points of finger accuracy on training-split takes (92.6 % with them, 95.0 % without).
+        Trained at 1.0 (hand_own7), hand F1 on 16 training-split takes rose only from
+        88.26 to 88.42, and the net still lost about a point of finger accuracy to them:
+        in one frame a duplicate 1-3 cm from its marker looks like it.
     body_finger_share: the share of finger points the body task's clouds keep (their
         target: the dustbin). The default leaves a few in as segmentation errors; 1.0
         gives the body net whole clouds, so that it sees the hands next to the wrist
