@@ -290,7 +290,7 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     from romo.eval import label_eval
 
     full = LabelConfig()
-    later_stages = [dataclasses.replace(full, use_tracklets=False), dataclasses.replace(full, resolve_sides=False),
+    later_stages = [dataclasses.replace(full, use_tracklets=False), dataclasses.replace(full, resolve_sides=True),
                     dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, q=1.0)),
                     dataclasses.replace(full, tracklets=dataclasses.replace(full.tracklets, split_conflicts=False))]
     assert all(c.network_stages() == full.network_stages() for c in later_stages)
@@ -430,7 +430,7 @@ def test_point_confidence_is_that_of_the_final_label():
     assert (sided != conf).any()
     for cfg, given in ((LabelConfig(batch_frames=5, use_tracklets=False, resolve_sides=False), conf),
                        (LabelConfig(batch_frames=5, use_features=False, resolve_sides=False), conf),
-                       (LabelConfig(batch_frames=5, use_features=False), sided)):
+                       (LabelConfig(batch_frames=5, use_features=False, resolve_sides=True), sided)):
         out = labels_from_confidences(raw, conf, feats, names, cfg)
         real = out.point_labels >= 0
         exact = given[np.arange(len(conf)), np.where(real, out.point_labels, N)]

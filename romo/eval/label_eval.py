@@ -28,7 +28,7 @@ ABLATIONS = {
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, split_conflicts=False)),
-    "without the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=False),
+    "with the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=True),
     "without steady rotations (aligners)": dataclasses.replace(_FULL, hand_steady_s=0.0, body_steady_s=0.0),
     "hand nets see every routed point": dataclasses.replace(_FULL, hand_drop_sure_other=False),
     "hand nets see no unrouted wrist marker": dataclasses.replace(_FULL, hand_wrist_weight=0.0),

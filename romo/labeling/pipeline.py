@@ -49,7 +49,10 @@ class LabelConfig:
         confidence of a ghost stays its dustbin confidence.
     resolve_sides: split the mass each point gives a wrist or hand-back pair (IWR/OWR,
         IHAND/OHAND) between its two labels by the thumb-side test on the fingers the
-        hand nets found (romo.labeling.sides), before the tracklets.
+        hand nets found (romo.labeling.sides), before the tracklets. Off by default since
+        the hand net labels those markers itself (fifth release): on 16 training-split
+        takes body / hand F1 97.42 / 90.52 with it, 97.60 / 90.54 without; it had raised
+        the fourth release's body F1 (docs/labeling.md).
     hand_steady_s, hand_steady_deg: a hand aligner's rotation more than hand_steady_deg
         degrees from the medoid of the hand's rotations within hand_steady_s seconds on
         either side is replaced by that medoid (hands.steady_rotations; 0 s: off).
@@ -79,7 +82,7 @@ class LabelConfig:
     route_threshold: float = 0.2
     hand_min_confidence: float = 0.2
     hand_max_rms: float = 0.03
-    resolve_sides: bool = True
+    resolve_sides: bool = False
     dustbin_weight: float = 0.5
     hand_steady_s: float = 0.125
     hand_steady_deg: float = 40.0
