@@ -223,6 +223,15 @@ def _aligned_hand_frames(model, src: np.ndarray, mask: np.ndarray, centre: np.nd
     return R, rows
 
 
+def _padded_from_body(values: np.ndarray, idx: np.ndarray, slot: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """(B, n) per point of the padded batch the value (V_b,) given to the body net's points
+    idx (V_b,) among the batch's valid points, 0 (False) for the others and for padding;
+    slot (B, n): each valid point's index."""
+    flat = np.zeros(int(mask.sum()), values.dtype)
+    flat[idx] = values
+    return np.where(mask, flat[np.maximum(slot, 0)], flat.dtype.type(0))
+
+
 WRIST_ROUTE_CONFIDENCE = 0.2  # the body net's confidence on a hand's wrist markers that routes a point to that hand net
 
 
@@ -237,9 +246,7 @@ def _wrist_routing(keep: np.ndarray, weight: np.ndarray, local: np.ndarray, has:
     markers from the net that sees them beside the fingers (_mix_hand_part then weighs
     the two nets' answers by these weights). rows (V_b, 54): the body net's confidences
     of the valid points idx (V_b,); slot (B, n) each valid point's index."""
-    wristy = np.zeros(int(mask.sum()), np.float32)
-    wristy[idx] = rows[:, wrist].sum(1)
-    wristy = np.where(mask, wristy[np.maximum(slot, 0)], 0)
+    wristy = _padded_from_body(rows[:, wrist].sum(1), idx, slot, mask)
     near = mask & has[:, None] & (np.linalg.norm(local, axis=-1) < HAND_RADIUS) & (wristy >= WRIST_ROUTE_CONFIDENCE)
     return keep | near, np.where(near, np.maximum(weight, min_weight), weight).astype(np.float32)
 
@@ -252,9 +259,7 @@ def _sure_other(rows: np.ndarray, idx: np.ndarray, weight: np.ndarray, wrist: np
     segmentation weights weight (V_b,); slot (B, n) each valid point's index."""
     other = np.ones(rows.shape[1] - 1, bool)
     other[wrist] = False
-    sure = np.zeros(int(mask.sum()), bool)
-    sure[idx] = weight * rows[:, :-1][:, other].max(1) >= SURE_OTHER
-    return np.where(mask, sure[np.maximum(slot, 0)], False)
+    return _padded_from_body(weight * rows[:, :-1][:, other].max(1) >= SURE_OTHER, idx, slot, mask)
 
 
 def _aligned(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float) -> np.ndarray:
@@ -303,9 +308,7 @@ def _body_routed_weights(weight: dict, rows: np.ndarray, idx: np.ndarray, slot: 
     dustbin confidence ("no body marker") shared out in the segmenter's proportions of
     left hand, right hand and ghost. rows (V, 54): the body net's confidences of the
     valid points idx (V,); slot (B, n) each valid point's index."""
-    not_body = np.zeros(int(mask.sum()), np.float32)
-    not_body[idx] = rows[:, -1]
-    not_body = np.where(mask, not_body[np.maximum(slot, 0)], 0)
+    not_body = _padded_from_body(rows[:, -1], idx, slot, mask)
     rest = weight["left"] + weight["right"] + weight["ghost"]
     share = not_body / np.maximum(rest, 1e-30)
     return {k: share * weight[k] for k in ("left", "right", "ghost")}

@@ -238,6 +238,14 @@ def saved_config(saved: dict) -> LabelerTrainConfig:
     return LabelerTrainConfig(**{k: v for k, v in saved.items() if k in LabelerTrainConfig.__dataclass_fields__})
 
 
+WRIST_LABELS = 4  # a hand's IWR, OWR, IHAND, OHAND (HandRig.wrist_index)
+
+
+def n_labels(cfg: LabelerTrainConfig) -> int:
+    """The labels of a labeling task's net (the hand's wrist markers too with hand_wrist_labels)."""
+    return N_LABELS[cfg.task] + (WRIST_LABELS if cfg.task == "hand" and cfg.hand_wrist_labels else 0)
+
+
 def build_model(cfg: LabelerTrainConfig):
     """The network a configuration trains (seeded by the caller)."""
     from romo.nets.align import AlignmentNet
@@ -249,13 +257,6 @@ def build_model(cfg: LabelerTrainConfig):
         return SegmentationNet(cfg.width, cfg.depth, cfg.k)
     return LabelerNet(n_labels(cfg), cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
 
-
-WRIST_LABELS = 4  # a hand's IWR, OWR, IHAND, OHAND (HandRig.wrist_index)
-
-
-def n_labels(cfg: LabelerTrainConfig) -> int:
-    """The labels of a labeling task's net (the hand's wrist markers too with hand_wrist_labels)."""
-    return N_LABELS[cfg.task] + (WRIST_LABELS if cfg.task == "hand" and cfg.hand_wrist_labels else 0)
 
 
 def _loss(model, batch, cfg: LabelerTrainConfig) -> torch.Tensor:
