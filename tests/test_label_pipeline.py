@@ -472,9 +472,10 @@ def test_hand_aligner_input_leaves_out_what_the_body_net_is_sure_of():
 
 def test_finger_points_are_tracked_with_their_own_threshold():
     # Finger marker 53 vanishes after frame 4; marker 54, 2 cm away, shows from frame 5.
-    # Under the body's 4 cm they join one tracklet and 54 takes 53's label; with the
-    # labels' parts known, finger points are held to th_pos_hand (6 mm) and both come out right.
+    # Under the body's 6 cm they join one tracklet and 54 takes 53's label; with the
+    # labels' parts known, finger points are held to th_pos_hand and both come out right.
     from romo.labeling.pipeline import labels_from_confidences
+    from romo.labeling.tracklets import TrackletConfig
 
     names = default_template().layout.names
     parts = np.asarray(default_template().layout.parts)
@@ -483,11 +484,23 @@ def test_finger_points_are_tracked_with_their_own_threshold():
     conf = np.full((10, 74), 0.001, np.float32)
     conf[:5, 53], conf[5:, 54], conf[5:, 53] = 0.9, 0.5, 0.3
     feats = np.ones((10, 4), np.float32)
-    cfg = LabelConfig(batch_frames=4)
+    cfg = LabelConfig(batch_frames=4, tracklets=TrackletConfig(follow_hands=False))
     assert labels_from_confidences(raw, conf, feats, names, cfg).point_labels.tolist() == [53] * 10
     assert labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels.tolist() == [53] * 5 + [54] * 5
     with pytest.raises(ValueError, match="parts"):
         labels_from_confidences(raw, conf, feats, names, cfg, parts[:5])
+    # Following the hand: the one label that jumps 2 cm is outvoted by three still
+    # markers of the same hand (labels 56-58), so the hand does not seem to move.
+    still = np.array([[0.05, 0, 1], [0.08, 0, 1], [0.11, 0, 1]], np.float32)
+    pts4 = np.concatenate([np.concatenate([pts[t:t + 1], still]) for t in range(10)])
+    conf4 = np.full((40, 74), 0.001, np.float32)
+    for t in range(10):
+        conf4[4 * t] = conf[t]
+        conf4[4 * t + 1:4 * t + 4][np.arange(3), [56, 57, 58]] = 0.9
+    raw4 = RawTake(pts4, np.arange(0, 41, 4, dtype=np.int64), 120.0)
+    out = labels_from_confidences(raw4, conf4, np.ones((40, 4), np.float32), names, LabelConfig(batch_frames=4), parts)
+    assert out.point_labels[::4].tolist() == [53] * 5 + [54] * 5
+    assert (out.point_labels.reshape(10, 4)[:, 1:] == [56, 57, 58]).all()
 
 
 class _CountingLabeler(OracleLabeler):

@@ -4,7 +4,7 @@ from reference import cluster_tracklets_ref, moving_markers, tracklet_edges_ref,
 
 from romo.kernels import (build_tracklets, label_candidates, labels_from_candidates, tracklet_edges, tracklet_labels,
                           tracklet_score_sums)
-from romo.labeling.tracklets import ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.tracklets import GROUP_SHIFT, HandMotion, ScorePool, TrackletConfig, TrackletStream
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -377,3 +377,105 @@ def test_per_point_thresholds_match_reference(rng):
         build_tracklets(pts, off, point_th_pos=-th)
     with pytest.raises(ValueError, match="point_th_pos"):
         build_tracklets(pts, off, point_th_pos=th[:-1])
+
+
+# ----------------------------------------------------------------- hand motion
+def _fast_hands(T, rng, drop=0.1, step=0.02):
+    """Two hands of 5 markers 15 mm apart, each on a random walk of about `step` m per
+    frame, and 3 still body markers; labels 0-2 body, 3-7 left hand, 8-12 right hand.
+    Returns points (P, 3) float32, offsets (T + 1,), truth (P,), one-hot confidences
+    (P, 14) (0.9 on the true label, 0.1 dustbin), the hands' positions (2, T, 3)."""
+    shape = np.array([[0.015 * i, 0.0, 0.0] for i in range(5)])
+    walk = rng.normal(0, step, (2, T, 3)).cumsum(1) + np.array([[[0.0, 0.3, 1.0]], [[0.0, -0.3, 1.0]]])
+    body = rng.uniform(-0.5, 0.5, (3, 3))
+    pts, truth, off = [], [], [0]
+    for t in range(T):
+        pos = np.concatenate([body, walk[0, t] + shape, walk[1, t] + shape])
+        keep = np.nonzero(rng.random(13) >= drop)[0]
+        keep = rng.permutation(keep)
+        pts.append(pos[keep])
+        truth.append(keep)
+        off.append(off[-1] + len(keep))
+    truth = np.concatenate(truth)
+    conf = np.zeros((len(truth), 14), np.float32)
+    conf[np.arange(len(truth)), truth] = 0.9
+    conf[:, -1] = 0.1
+    return np.concatenate(pts).astype(np.float32), np.array(off, np.int64), truth, conf, walk
+
+
+HANDS = [np.arange(3, 8), np.arange(8, 13)]
+
+
+def test_hand_motion_takes_out_each_hands_translation(rng):
+    pts, off, truth, conf, walk = _fast_hands(80, rng)
+    track = HandMotion(HANDS).positions(pts, off, conf)
+    body = truth < 3
+    np.testing.assert_array_equal(track[body], pts[body])  # body points keep their positions
+    for k, labels in enumerate(HANDS):
+        for label in labels:
+            mine = track[truth == label]
+            # a pure translation is taken out exactly: each marker stays put (float32 at 1-2 km: 0.2 mm)
+            np.testing.assert_allclose(mine, np.broadcast_to(mine[0], mine.shape), atol=5e-4)
+            assert abs(mine[0, 0] - GROUP_SHIFT * (k + 1)) < 1.0  # each hand in its own space, far from the others
+    # in world positions the same markers moved by the walk's metres
+    assert np.ptp(pts[truth == 3], axis=0).max() > 0.1
+
+
+def test_hand_motion_is_the_same_batch_by_batch(rng):
+    pts, off, truth, conf, _ = _fast_hands(60, rng, drop=0.3)
+    whole = HandMotion(HANDS).positions(pts, off, conf)
+    for batch in (1, 7, 25):
+        motion = HandMotion(HANDS)
+        parts = []
+        for t0 in range(0, 60, batch):
+            t1 = min(60, t0 + batch)
+            a, b = off[t0], off[t1]
+            parts.append(motion.positions(pts[a:b], off[t0:t1 + 1] - a, conf[a:b]))
+        np.testing.assert_allclose(np.concatenate(parts), whole, atol=1e-4)
+
+
+def test_hand_motion_median_ignores_a_wrong_label(rng):
+    pts, off, truth, conf, walk = _fast_hands(40, rng, drop=0.0)
+    # in every frame a stray point 10 cm from the left hand is sure it is the left hand's label 3,
+    # more so than the real marker 3, which now gives its mass to label 4
+    frames = np.split(np.arange(len(pts)), off[1:-1])
+    new_pts, new_conf, new_truth, new_off = [], [], [], [0]
+    for t, rows in enumerate(frames):
+        stray = walk[0, t] + rng.normal(0, 0.1, 3)
+        c = np.zeros((1, 14), np.float32)
+        c[0, 3], c[0, -1] = 0.95, 0.05
+        new_pts += [pts[rows], stray[None].astype(np.float32)]
+        new_conf += [conf[rows], c]
+        new_truth += [truth[rows], [-1]]
+        new_off.append(new_off[-1] + len(rows) + 1)
+    pts, conf, truth, off = np.concatenate(new_pts), np.concatenate(new_conf), np.concatenate(new_truth), np.array(new_off)
+    conf[truth == 3, 3], conf[truth == 3, 4] = 0.0, 0.9
+    track = HandMotion(HANDS).positions(pts, off, conf)
+    for label in range(5, 8):  # four of the five hand labels are found right in each frame
+        mine = track[truth == label]
+        np.testing.assert_allclose(mine, np.broadcast_to(mine[0], mine.shape), atol=5e-4)
+
+
+def test_following_the_hands_keeps_fast_finger_tracklets_whole(rng):
+    pts, off, truth, conf, _ = _fast_hands(120, rng, drop=0.05)
+    cfg = TrackletConfig(window_s=2 / 120, th_pos=0.06, th_pos_hand=0.006)
+    fingers = truth >= 3
+    th = np.where(fingers, cfg.th_pos_hand, cfg.th_pos).astype(np.float32)
+    lengths, purity = {}, {}
+    for follow in (False, True):
+        track = HandMotion(HANDS).positions(pts, off, conf) if follow else pts
+        ids = TrackletStream(120.0, cfg).push(track, off, None, th)
+        purity[follow] = _purity(ids[fingers], truth[fingers])
+        lengths[follow] = np.mean(np.bincount(ids[fingers])[ids[fingers]])
+    # 2 cm steps: in world positions finger tracklets seldom pass a frame, and where the
+    # hand barely moves they may step onto the next marker; followed, they last and stay pure
+    assert lengths[False] < 3 and purity[False] < 1.0
+    assert lengths[True] > 50 and purity[True] == 1.0
+
+
+def test_hand_motion_rejects_bad_input():
+    with pytest.raises(ValueError, match="confidences"):
+        HandMotion(HANDS).positions(np.zeros((4, 3), np.float32), np.array([0, 4]), np.zeros((3, 14), np.float32))
+    with pytest.raises(ValueError, match="label"):
+        HandMotion([np.array([20])]).positions(np.zeros((4, 3), np.float32), np.array([0, 4]),
+                                               np.zeros((4, 14), np.float32))

@@ -11,7 +11,8 @@
    (10 labels + dustbin; the left hand mirrored);
 5. the wrist and hand-back pairs' mass split by which of the two is on the thumb side
    of the fingers the hand net found (sides.py);
-6. tracklets from positions and features (C++), carried from batch to batch, L-q
+6. tracklets from positions and features (C++; each hand's finger points in a frame
+   that follows the hand, tracklets.HandMotion), carried from batch to batch, L-q
    pooled labels with per-frame conflicts resolved (C++) at the end of the take,
    labeled markers out (label_batches: bounded memory on long takes).
 
@@ -29,7 +30,7 @@ from romo.kernels import centre_frames, repack
 from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
                                  to_hand_frame)
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
-from romo.labeling.tracklets import ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.tracklets import HandMotion, ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
 
 
@@ -532,7 +533,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
 
     parts: (N,) part of each label (0 body, 1 left hand, 2 right hand) or None. A point
     with more than half its label confidence on hand labels is tracked with
-    config.tracklets.th_pos_hand instead of th_pos (None: th_pos for every point).
+    config.tracklets.th_pos_hand instead of th_pos (None: th_pos for every point), in
+    positions that follow its hand (HandMotion) when config.tracklets.follow_hands.
 
     With config.resolve_sides, each batch's confidences first go through
     sides.resolve_sides (the pairs of `names` it knows; none: unchanged); then their
@@ -562,6 +564,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     labels = np.full(P, -1, np.int32)
     ids = np.full(P, -1, np.int64)
     stream = TrackletStream(raw.rate, config.tracklets) if config.use_tracklets else None
+    motion = None
+    if stream is not None and config.tracklets.follow_hands and parts is not None:
+        motion = HandMotion([np.nonzero(np.asarray(parts) == k)[0] for k in (1, 2)])
     pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts)
     done = 0
     for t0, t1, c, f in batches:
@@ -587,7 +592,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             if hand_labels is not None and len(hand_labels):
                 fingers = c[:, hand_labels].sum(1) > 0.5 * c[:, :N].sum(1)
                 th = np.where(fingers, config.tracklets.th_pos_hand, config.tracklets.th_pos).astype(np.float32)
-            ids[a:b] = stream.push(raw.points[a:b], local, f if use_f else None, th)
+            track = raw.points[a:b] if motion is None else motion.positions(raw.points[a:b], local, c)
+            ids[a:b] = stream.push(track, local, f if use_f else None, th)
             pool.add(ids[a:b], c)
             pool.close_all_but(stream.open_ids)
         elif b > a:

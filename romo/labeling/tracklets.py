@@ -17,25 +17,29 @@ class TrackletConfig:
         moves in window_s (else tracklets break every W frames).
     th_pos: metres, the largest distance of two points of one tracklet within the window.
     th_pos_hand: metres, th_pos for the points a labeler sees as fingers (most of their
-        confidence on hand labels; see pipeline.label_batches). Finger markers sit 1-2 cm
-        apart, so at th_pos a tracklet steps onto the next finger when its own marker
-        is hidden: on 4 training-split takes, with a first version of the default
-        model, finger points were 92 % pure at 4 cm and 97 % at 1.5 cm, and hand F1
-        rose from 66.3 to 73.9 at 1 cm (body F1 unchanged). With the second default
-        model: 72.7 at 6 cm, 77.1 at 1.5 cm, 79.1 at 1 cm, 79.9 at 0.6 cm, 80.4 without
-        tracklets: the hand nets' errors last over many frames, so pooling does not
-        mend them and every impure tracklet costs. With the third (16 takes, voting):
-        85.34 at 1.2 cm, 86.41 at 6 mm, 86.86 at 4 mm, 86.91 at 3 mm, 86.94 at 2 mm,
-        86.88 without tracklets; 3 mm, where a moving finger's tracklet seldom spans
-        more than the edge window, is the default.
-    th_fet: largest 1 - cos between two points' features (ignored without features).
+        confidence on hand labels; see pipeline.label_batches), measured in their hand's
+        moving frame when follow_hands is on. Finger markers sit 1-2 cm apart, so in world
+        positions a tracklet steps onto the next finger when its own marker is hidden
+        (third default model, 16 training-split takes: hand F1 85.34 at 1.2 cm, 86.91 at
+        3 mm, 86.88 without tracklets), and at 3 mm finger tracklets seldom outlast the
+        edge window. follow_hands: track each hand's finger points in a frame that moves
+        with the hand (HandMotion). With the fifth default model on 16 training-split
+        takes, body / hand F1: 97.60 / 90.54 without it (3 mm); with it 97.66 / 90.68 at
+        3 mm, 97.65 / 91.71 at 8 mm, 97.66 / 92.08 at 12 mm, 97.66 / 91.94 at 16 mm.
+        Finger tracklets on 4 of those takes were 1.9 points long on average (99.5 %
+        pure) without it, 145 (99.3 % pure) with it at 12 mm.
+    th_fet: largest 1 - cos between two points' features (ignored without features). At
+        12 mm with follow_hands (16 training-split takes): 97.66 / 92.08 at 0.5,
+        97.73 / 92.19 at 0.75, 97.73 / 92.28 at 1, 97.73 / 92.30 at 2 (no threshold);
+        1 keeps out only edges between points of opposed features.
     lam: metres per unit of 1 - cos in the edge weight.
     q: order of the L-q norm that pools confidences per tracklet (0: voting, each member
         one vote for its arg-max, the dustbin included). Voting is the default: on 16
         training-split synthetic takes with the third default model (dustbin weight 0.5,
         steady rotations), body / hand F1 were 92.92 / 86.41 at q = 0, 92.09 / 86.25 at
         0.5, 92.06 / 86.23 at 1 and 92.07 / 86.14 at 2. A wrong member's confidence can
-        outweigh several right ones at q >= 1; a vote cannot.
+        outweigh several right ones at q >= 1; a vote cannot. With the fifth model and
+        the hands followed (12 mm): 97.66 / 92.08 at q = 0, 97.49 / 91.42 at q = 1.
     split_conflicts: where a tracklet's label is taken in some of its frames (by a
         tracklet visited before it), it keeps that label in its other frames and its
         members there take its next candidates (kernels.tracklet_labels); without it
@@ -53,11 +57,12 @@ class TrackletConfig:
 
     window_s: float = 1.0 / 60.0
     th_pos: float = 0.06
-    th_pos_hand: float = 0.003
-    th_fet: float = 0.5
+    th_pos_hand: float = 0.012
+    th_fet: float = 1.0
     lam: float = 0.05
     q: float = 0.0
     split_conflicts: bool = True
+    follow_hands: bool = True
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
@@ -76,6 +81,85 @@ def tracklets_of(points: np.ndarray, offsets: np.ndarray, rate: float, config: T
     """Tracklet id per point (P,) for a raw cloud (points (P, 3) metres, offsets (T + 1,)) at `rate` Hz."""
     return kernels.build_tracklets(points, offsets, features, window=config.window(rate), th_pos=config.th_pos,
                                    th_fet=config.th_fet, lam=config.lam)
+
+
+HAND_MOTION_CONFIDENCE = 0.3  # a hand label's most confident point of a frame marks it when at least this sure
+GROUP_SHIFT = 1000.0  # metres along x between the tracking spaces of the body and of each hand
+
+
+class HandMotion:
+    """Tracking positions that follow each hand, so that its finger markers can be
+    tracked with a tight threshold however fast the hand moves (label_batches).
+
+    A finger marker moves up to 2 cm per frame at 120 Hz with the hand, as far as the
+    next finger's markers lie from it, so in world positions only a threshold of a few
+    mm keeps finger tracklets pure, and then they break within a few frames (1.9
+    points long on average on 4 training-split takes with the fifth default model).
+    The hand's translation is taken out instead: per frame, the median over the hand's
+    labels of the displacement of each label's most confident point (at least
+    HAND_MOTION_CONFIDENCE) from the frame before, where the label is found in both
+    (0 where none is), summed over the take. The median of about ten labels shrugs off
+    a few wrong ones; a drift is harmless, since tracklets only compare points one edge
+    window apart. On those takes, with the hand's rotation also taken out the same way
+    (Kabsch), finger tracklets did no better.
+
+    A point is a hand's when over half its label mass is on that hand's labels; its
+    tracking position is p - offset(frame) + (k GROUP_SHIFT, 0, 0) for hand k = 1, 2,
+    so that no edge joins points of different hands or a hand and the body. Other
+    points keep their positions. State (each label's last position and the summed
+    offset) carries from batch to batch.
+    """
+
+    def __init__(self, hand_labels):
+        """hand_labels: one (M_k,) array of label indices per hand."""
+        self.hands = [np.asarray(h, np.int64) for h in hand_labels]
+        self._last = [np.full((len(h), 3), np.nan) for h in self.hands]
+        self._offset = [np.zeros(3) for _ in self.hands]
+
+    def offsets(self, k: int, confidences: np.ndarray, points: np.ndarray, frame: np.ndarray,
+                n_frames: int) -> np.ndarray:
+        """(n_frames, 3) float64 metres: hand k's summed displacement at each frame of the
+        next batch (frame (P,) of each point, confidences (P, L + 1), points (P, 3))."""
+        from romo.labeling.sides import most_confident_points
+
+        found = most_confident_points(confidences, frame, points, self.hands[k], n_frames,
+                                      HAND_MOTION_CONFIDENCE).astype(np.float64)
+        pos = np.concatenate([self._last[k][None], found])
+        step = pos[1:] - pos[:-1]  # (T, M, 3), NaN where a label is missing in either frame
+        seen = np.isfinite(step[..., 0])
+        moved = np.zeros((n_frames, 3))
+        rows = seen.any(1)
+        if rows.any():
+            moved[rows] = np.nanmedian(step[rows], axis=1)
+        out = self._offset[k] + np.cumsum(moved, axis=0)
+        if n_frames:
+            self._last[k], self._offset[k] = found[-1], out[-1]
+        return out
+
+    def positions(self, points: np.ndarray, offsets: np.ndarray, confidences: np.ndarray) -> np.ndarray:
+        """Tracking positions (P, 3) float32 of the next batch's points (points (P, 3)
+        metres, offsets (T + 1,), confidences (P, L + 1), last column the dustbin)."""
+        points = np.asarray(points)
+        offsets = np.asarray(offsets, np.int64)
+        P = len(points)
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points: expected shape (P, 3), got {points.shape}")
+        if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != P or (np.diff(offsets) < 0).any():
+            raise ValueError(f"offsets: expected (T + 1,) non-decreasing from 0 to P = {P}")
+        if np.ndim(confidences) != 2 or len(confidences) != P:
+            raise ValueError(f"confidences: expected shape ({P}, L + 1), got {np.shape(confidences)}")
+        top = max((int(h.max(initial=-1)) for h in self.hands), default=-1)
+        if top >= confidences.shape[1] - 1:
+            raise ValueError(f"hand label {top}: expected below the {confidences.shape[1] - 1} labels of the confidences")
+        T = len(offsets) - 1
+        frame = np.repeat(np.arange(T), np.diff(offsets))
+        out = np.asarray(points, np.float64).copy()
+        mass = confidences[:, :-1].sum(1)
+        for k, labels in enumerate(self.hands):
+            off = self.offsets(k, confidences, points, frame, T)
+            mine = confidences[:, labels].sum(1) > 0.5 * mass
+            out[mine] += np.array([GROUP_SHIFT * (k + 1), 0.0, 0.0]) - off[frame[mine]]
+        return out.astype(np.float32)
 
 
 class TrackletStream:
