@@ -227,10 +227,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev_sub = ev.add_subparsers(dest="what", required=True)
     evt = ev_sub.add_parser("tracklets", help="tracklet purity on labeled C3D captures shuffled into raw clouds")
     evt.add_argument("files", nargs="+", help="labeled .c3d captures")
-    from romo.labeling.tracklets import TrackletConfig  # defaults shown as the labeler uses them
+    from romo.labeling.tracklets import WORLD_TH_POS, TrackletConfig  # defaults shown as the labeler uses them
 
     evt.add_argument("--window-s", type=float, default=TrackletConfig.window_s, help="edge window in seconds (default 1/60)")
-    evt.add_argument("--th-pos", type=float, default=TrackletConfig.th_pos, help="position threshold in metres (default 0.06)")
+    evt.add_argument("--th-pos", type=float, default=WORLD_TH_POS,
+                     help="position threshold in metres (default 0.06, for world positions alone; the labeler "
+                          "measures its own in a frame that follows the body)")
     evt.add_argument("--seed", type=int, default=0)
     evt.set_defaults(func=_eval_tracklets)
     evl = ev_sub.add_parser("label", help="label F1 and accuracy on held-out synthetic takes, with ablations")

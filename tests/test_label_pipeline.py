@@ -658,3 +658,29 @@ def test_wrist_routing_sends_the_body_nets_wrist_markers_near_a_hand_to_it():
     # A frame without a hand centre routes nothing more.
     k, _ = _wrist_routing(keep, weight, local, np.array([False]), rows, np.arange(4), slot, mask, wrist, 0.8)
     assert k.tolist() == keep.tolist()
+
+
+def test_body_points_are_tracked_in_a_frame_that_follows_the_body():
+    # Five body markers 50 cm apart cross 8 cm per frame, more than th_pos (5 cm): in world
+    # positions no tracklet passes a frame. In 1 frame of 4 each marker's dustbin wins;
+    # followed, each marker is one tracklet whose vote labels those frames too.
+    from romo.labeling.pipeline import labels_from_confidences
+    from romo.labeling.tracklets import TrackletConfig
+
+    names = default_template().layout.names
+    parts = np.asarray(default_template().layout.parts)
+    T = 24
+    shape = np.array([[0.5 * i, 0.0, 1.0] for i in range(5)])
+    pts = np.concatenate([shape + [0.08 * t, 0.0, 0.0] for t in range(T)]).astype(np.float32)
+    raw = RawTake(pts, np.arange(0, 5 * T + 1, 5, dtype=np.int64), 120.0)
+    conf = np.full((5 * T, 74), 0.001, np.float32)
+    marker = np.tile(np.arange(5), T)
+    frame = np.repeat(np.arange(T), 5)
+    conf[np.arange(5 * T), marker] = 0.9
+    hidden = (frame + marker) % 4 == 0
+    conf[hidden, marker[hidden]], conf[hidden, -1] = 0.2, 0.7
+    feats = np.ones((5 * T, 4), np.float32)
+    for follow, expected in ((False, np.where(hidden, -1, marker)), (True, marker)):
+        cfg = LabelConfig(batch_frames=5, tracklets=TrackletConfig(follow_body=follow))
+        out = labels_from_confidences(raw, conf, feats, names, cfg, parts)
+        np.testing.assert_array_equal(out.point_labels, expected)

@@ -4,7 +4,7 @@ from reference import cluster_tracklets_ref, moving_markers, tracklet_edges_ref,
 
 from romo.kernels import (build_tracklets, label_candidates, labels_from_candidates, tracklet_edges, tracklet_labels,
                           tracklet_score_sums)
-from romo.labeling.tracklets import GROUP_SHIFT, HandMotion, ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.tracklets import GROUP_SHIFT, PartMotion, ScorePool, TrackletConfig, TrackletStream
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -379,7 +379,7 @@ def test_per_point_thresholds_match_reference(rng):
         build_tracklets(pts, off, point_th_pos=th[:-1])
 
 
-# ----------------------------------------------------------------- hand motion
+# ----------------------------------------------------------------- part motion
 def _fast_hands(T, rng, drop=0.1, step=0.02):
     """Two hands of 5 markers 15 mm apart, each on a random walk of about `step` m per
     frame, and 3 still body markers; labels 0-2 body, 3-7 left hand, 8-12 right hand.
@@ -408,7 +408,7 @@ HANDS = [np.arange(3, 8), np.arange(8, 13)]
 
 def test_hand_motion_takes_out_each_hands_translation(rng):
     pts, off, truth, conf, walk = _fast_hands(80, rng)
-    track = HandMotion(HANDS).positions(pts, off, conf)
+    track = PartMotion(HANDS).positions(pts, off, conf)
     body = truth < 3
     np.testing.assert_array_equal(track[body], pts[body])  # body points keep their positions
     for k, labels in enumerate(HANDS):
@@ -416,16 +416,16 @@ def test_hand_motion_takes_out_each_hands_translation(rng):
             mine = track[truth == label]
             # a pure translation is taken out exactly: each marker stays put (float32 at 1-2 km: 0.2 mm)
             np.testing.assert_allclose(mine, np.broadcast_to(mine[0], mine.shape), atol=5e-4)
-            assert abs(mine[0, 0] - GROUP_SHIFT * (k + 1)) < 1.0  # each hand in its own space, far from the others
+            assert abs(mine[0, k] - GROUP_SHIFT) < 1.0  # each hand in its own space, far from the others
     # in world positions the same markers moved by the walk's metres
     assert np.ptp(pts[truth == 3], axis=0).max() > 0.1
 
 
 def test_hand_motion_is_the_same_batch_by_batch(rng):
     pts, off, truth, conf, _ = _fast_hands(60, rng, drop=0.3)
-    whole = HandMotion(HANDS).positions(pts, off, conf)
+    whole = PartMotion(HANDS).positions(pts, off, conf)
     for batch in (1, 7, 25):
-        motion = HandMotion(HANDS)
+        motion = PartMotion(HANDS)
         parts = []
         for t0 in range(0, 60, batch):
             t1 = min(60, t0 + batch)
@@ -450,7 +450,7 @@ def test_hand_motion_median_ignores_a_wrong_label(rng):
         new_off.append(new_off[-1] + len(rows) + 1)
     pts, conf, truth, off = np.concatenate(new_pts), np.concatenate(new_conf), np.concatenate(new_truth), np.array(new_off)
     conf[truth == 3, 3], conf[truth == 3, 4] = 0.0, 0.9
-    track = HandMotion(HANDS).positions(pts, off, conf)
+    track = PartMotion(HANDS).positions(pts, off, conf)
     for label in range(5, 8):  # four of the five hand labels are found right in each frame
         mine = track[truth == label]
         np.testing.assert_allclose(mine, np.broadcast_to(mine[0], mine.shape), atol=5e-4)
@@ -463,7 +463,7 @@ def test_following_the_hands_keeps_fast_finger_tracklets_whole(rng):
     th = np.where(fingers, cfg.th_pos_hand, cfg.th_pos).astype(np.float32)
     lengths, purity = {}, {}
     for follow in (False, True):
-        track = HandMotion(HANDS).positions(pts, off, conf) if follow else pts
+        track = PartMotion(HANDS).positions(pts, off, conf) if follow else pts
         ids = TrackletStream(120.0, cfg).push(track, off, None, th)
         purity[follow] = _purity(ids[fingers], truth[fingers])
         lengths[follow] = np.mean(np.bincount(ids[fingers])[ids[fingers]])
@@ -473,9 +473,11 @@ def test_following_the_hands_keeps_fast_finger_tracklets_whole(rng):
     assert lengths[True] > 50 and purity[True] == 1.0
 
 
-def test_hand_motion_rejects_bad_input():
+def test_part_motion_rejects_bad_input():
     with pytest.raises(ValueError, match="confidences"):
-        HandMotion(HANDS).positions(np.zeros((4, 3), np.float32), np.array([0, 4]), np.zeros((3, 14), np.float32))
+        PartMotion(HANDS).positions(np.zeros((4, 3), np.float32), np.array([0, 4]), np.zeros((3, 14), np.float32))
+    with pytest.raises(ValueError, match="at most 3"):
+        PartMotion([np.array([0])] * 4)
     with pytest.raises(ValueError, match="label"):
-        HandMotion([np.array([20])]).positions(np.zeros((4, 3), np.float32), np.array([0, 4]),
+        PartMotion([np.array([20])]).positions(np.zeros((4, 3), np.float32), np.array([0, 4]),
                                                np.zeros((4, 14), np.float32))

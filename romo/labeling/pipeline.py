@@ -11,8 +11,8 @@
    (10 labels + dustbin; the left hand mirrored);
 5. the wrist and hand-back pairs' mass split by which of the two is on the thumb side
    of the fingers the hand net found (sides.py);
-6. tracklets from positions and features (C++; each hand's finger points in a frame
-   that follows the hand, tracklets.HandMotion), carried from batch to batch, L-q
+6. tracklets from positions and features (C++; the body's and each hand's points in
+   a frame that follows that part, tracklets.PartMotion), carried from batch to batch, L-q
    pooled labels with per-frame conflicts resolved (C++) at the end of the take,
    labeled markers out (label_batches: bounded memory on long takes).
 
@@ -30,7 +30,7 @@ from romo.kernels import centre_frames, repack
 from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
                                  to_hand_frame)
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
-from romo.labeling.tracklets import HandMotion, ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.tracklets import PartMotion, ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
 
 
@@ -534,7 +534,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     parts: (N,) part of each label (0 body, 1 left hand, 2 right hand) or None. A point
     with more than half its label confidence on hand labels is tracked with
     config.tracklets.th_pos_hand instead of th_pos (None: th_pos for every point), in
-    positions that follow its hand (HandMotion) when config.tracklets.follow_hands.
+    positions that follow its hand (PartMotion) when config.tracklets.follow_hands;
+    the body's points follow the body when config.tracklets.follow_body.
 
     With config.resolve_sides, each batch's confidences first go through
     sides.resolve_sides (the pairs of `names` it knows; none: unchanged); then their
@@ -565,8 +566,10 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     ids = np.full(P, -1, np.int64)
     stream = TrackletStream(raw.rate, config.tracklets) if config.use_tracklets else None
     motion = None
-    if stream is not None and config.tracklets.follow_hands and parts is not None:
-        motion = HandMotion([np.nonzero(np.asarray(parts) == k)[0] for k in (1, 2)])
+    followed = [k for k, on in ((0, config.tracklets.follow_body), (1, config.tracklets.follow_hands),
+                                (2, config.tracklets.follow_hands)) if on]
+    if stream is not None and followed and parts is not None:
+        motion = PartMotion([np.nonzero(np.asarray(parts) == k)[0] for k in followed])
     pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts)
     done = 0
     for t0, t1, c, f in batches:

@@ -23,7 +23,7 @@ class TrackletConfig:
         (third default model, 16 training-split takes: hand F1 85.34 at 1.2 cm, 86.91 at
         3 mm, 86.88 without tracklets), and at 3 mm finger tracklets seldom outlast the
         edge window. follow_hands: track each hand's finger points in a frame that moves
-        with the hand (HandMotion). With the fifth default model on 16 training-split
+        with the hand (PartMotion). With the fifth default model on 16 training-split
         takes, body / hand F1: 97.60 / 90.54 without it (3 mm); with it 97.66 / 90.68 at
         3 mm, 97.65 / 91.71 at 8 mm, 97.66 / 92.08 at 12 mm, 97.66 / 91.94 at 16 mm.
         Finger tracklets on 4 of those takes were 1.9 points long on average (99.5 %
@@ -48,21 +48,29 @@ class TrackletConfig:
         training-split takes were ghosts for that reason alone; on 16 training-split
         takes splitting raised body / hand F1 from 94.57 / 88.05 to 95.38 / 88.09.
 
-    Defaults measured with positions only on the labeled real captures of
-    ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s): purity
-    KneeltoProne01 / PronetoRun01 99.77 / 97.85 % at 4 cm, 99.95 / 98.10 % at 6 cm,
-    99.19 / 98.64 % at 8 cm; 6 cm also raised body F1 from 90.4 to 91.3 on 4
-    training-split synthetic takes (120 Hz) with the second default model.
+    follow_body: track the body's points in a frame that follows the body the same way
+        (PartMotion; th_pos is then measured there). With the fifth default model and the
+        hands followed, on 16 training-split takes, body / hand F1: 97.73 / 92.28 without
+        it at 6 cm (97.43 at 4.5 cm); with it 97.55 at 3 cm, 97.78 at 4 cm, 97.87 at
+        4.5 cm, 97.87 / 92.31 at 5 cm, 97.72 at 6 cm.
+
+    th_pos without any following (positions only) was measured on the labeled real
+    captures of ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s,
+    default there WORLD_TH_POS): purity KneeltoProne01 / PronetoRun01 99.77 / 97.85 %
+    at 4 cm, 99.95 / 98.10 % at 6 cm, 99.19 / 98.64 % at 8 cm; 6 cm also raised body F1
+    from 90.4 to 91.3 on 4 training-split synthetic takes (120 Hz) with the second
+    default model.
     """
 
     window_s: float = 1.0 / 60.0
-    th_pos: float = 0.06
+    th_pos: float = 0.05
     th_pos_hand: float = 0.012
     th_fet: float = 1.0
     lam: float = 0.05
     q: float = 0.0
     split_conflicts: bool = True
     follow_hands: bool = True
+    follow_body: bool = True
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
@@ -76,6 +84,9 @@ class TrackletConfig:
         return max(1, int(round(self.window_s * rate)))
 
 
+WORLD_TH_POS = 0.06  # metres: th_pos for tracklets from world positions alone (romo eval tracklets)
+
+
 def tracklets_of(points: np.ndarray, offsets: np.ndarray, rate: float, config: TrackletConfig = TrackletConfig(),
                  features: np.ndarray | None = None) -> np.ndarray:
     """Tracklet id per point (P,) for a raw cloud (points (P, 3) metres, offsets (T + 1,)) at `rate` Hz."""
@@ -83,47 +94,49 @@ def tracklets_of(points: np.ndarray, offsets: np.ndarray, rate: float, config: T
                                    th_fet=config.th_fet, lam=config.lam)
 
 
-HAND_MOTION_CONFIDENCE = 0.3  # a hand label's most confident point of a frame marks it when at least this sure
-GROUP_SHIFT = 1000.0  # metres along x between the tracking spaces of the body and of each hand
+PART_MOTION_CONFIDENCE = 0.3  # a label's most confident point of a frame marks it when at least this sure
+GROUP_SHIFT = 1000.0  # metres between the tracking spaces of the parts followed (PartMotion)
 
 
-class HandMotion:
-    """Tracking positions that follow each hand, so that its finger markers can be
-    tracked with a tight threshold however fast the hand moves (label_batches).
+class PartMotion:
+    """Tracking positions that follow each part (the body, each hand), so that its markers
+    can be tracked with a tighter threshold however fast the part moves (label_batches).
 
     A finger marker moves up to 2 cm per frame at 120 Hz with the hand, as far as the
     next finger's markers lie from it, so in world positions only a threshold of a few
     mm keeps finger tracklets pure, and then they break within a few frames (1.9
     points long on average on 4 training-split takes with the fifth default model).
-    The hand's translation is taken out instead: per frame, the median over the hand's
+    Each part's translation is taken out instead: per frame, the median over the part's
     labels of the displacement of each label's most confident point (at least
-    HAND_MOTION_CONFIDENCE) from the frame before, where the label is found in both
-    (0 where none is), summed over the take. The median of about ten labels shrugs off
-    a few wrong ones; a drift is harmless, since tracklets only compare points one edge
-    window apart. On those takes, with the hand's rotation also taken out the same way
-    (Kabsch), finger tracklets did no better.
+    PART_MOTION_CONFIDENCE) from the frame before, where the label is found in both
+    (0 where none is), summed over the take. The median of ten or more labels shrugs
+    off a few wrong ones; a drift is harmless, since tracklets only compare points one
+    edge window apart. On those takes, with the hand's rotation also taken out the same
+    way (Kabsch), finger tracklets did no better.
 
-    A point is a hand's when over half its label mass is on that hand's labels; its
-    tracking position is p - offset(frame) + (k GROUP_SHIFT, 0, 0) for hand k = 1, 2,
-    so that no edge joins points of different hands or a hand and the body. Other
-    points keep their positions. State (each label's last position and the summed
-    offset) carries from batch to batch.
+    A point belongs to a part when over half its label mass is on that part's labels;
+    its tracking position is p - offset(frame) + GROUP_SHIFT along axis k (part k = 0,
+    1, 2 of the groups given), so that no edge joins points of different parts. Other
+    points (ghosts, mostly) keep their positions. State (each label's last position and
+    the summed offset) carries from batch to batch.
     """
 
-    def __init__(self, hand_labels):
-        """hand_labels: one (M_k,) array of label indices per hand."""
-        self.hands = [np.asarray(h, np.int64) for h in hand_labels]
-        self._last = [np.full((len(h), 3), np.nan) for h in self.hands]
-        self._offset = [np.zeros(3) for _ in self.hands]
+    def __init__(self, groups):
+        """groups: one (M_k,) array of label indices per part followed (at most 3)."""
+        self.groups = [np.asarray(g, np.int64) for g in groups]
+        if len(self.groups) > 3:
+            raise ValueError(f"groups: expected at most 3 parts (one axis each), got {len(self.groups)}")
+        self._last = [np.full((len(g), 3), np.nan) for g in self.groups]
+        self._offset = [np.zeros(3) for _ in self.groups]
 
     def offsets(self, k: int, confidences: np.ndarray, points: np.ndarray, frame: np.ndarray,
                 n_frames: int) -> np.ndarray:
-        """(n_frames, 3) float64 metres: hand k's summed displacement at each frame of the
+        """(n_frames, 3) float64 metres: part k's summed displacement at each frame of the
         next batch (frame (P,) of each point, confidences (P, L + 1), points (P, 3))."""
         from romo.labeling.sides import most_confident_points
 
-        found = most_confident_points(confidences, frame, points, self.hands[k], n_frames,
-                                      HAND_MOTION_CONFIDENCE).astype(np.float64)
+        found = most_confident_points(confidences, frame, points, self.groups[k], n_frames,
+                                      PART_MOTION_CONFIDENCE).astype(np.float64)
         pos = np.concatenate([self._last[k][None], found])
         step = pos[1:] - pos[:-1]  # (T, M, 3), NaN where a label is missing in either frame
         seen = np.isfinite(step[..., 0])
@@ -148,17 +161,17 @@ class HandMotion:
             raise ValueError(f"offsets: expected (T + 1,) non-decreasing from 0 to P = {P}")
         if np.ndim(confidences) != 2 or len(confidences) != P:
             raise ValueError(f"confidences: expected shape ({P}, L + 1), got {np.shape(confidences)}")
-        top = max((int(h.max(initial=-1)) for h in self.hands), default=-1)
+        top = max((int(g.max(initial=-1)) for g in self.groups), default=-1)
         if top >= confidences.shape[1] - 1:
-            raise ValueError(f"hand label {top}: expected below the {confidences.shape[1] - 1} labels of the confidences")
+            raise ValueError(f"label {top} of the groups: expected below the {confidences.shape[1] - 1} labels of the confidences")
         T = len(offsets) - 1
         frame = np.repeat(np.arange(T), np.diff(offsets))
         out = np.asarray(points, np.float64).copy()
         mass = confidences[:, :-1].sum(1)
-        for k, labels in enumerate(self.hands):
+        for k, labels in enumerate(self.groups):
             off = self.offsets(k, confidences, points, frame, T)
             mine = confidences[:, labels].sum(1) > 0.5 * mass
-            out[mine] += np.array([GROUP_SHIFT * (k + 1), 0.0, 0.0]) - off[frame[mine]]
+            out[mine] += GROUP_SHIFT * np.eye(3)[k] - off[frame[mine]]
         return out.astype(np.float32)
 
 
