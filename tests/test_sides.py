@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from romo.bodies import default_template
-from romo.labeling.sides import resolve_sides, side_pairs
+from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
 
 
 def resolve_sides_naive(conf, points, frame, n_frames, pairs, min_reference=0.3, min_mass=0.2, scale=0.01):
@@ -109,3 +109,31 @@ def test_resolve_sides_on_tiny_batches(n_points):
     conf = np.full((n_points, 8), 0.5, np.float32)
     got = resolve_sides(conf, np.zeros((n_points, 3), np.float32), np.zeros(n_points, np.int64), 1, np.array([[0, 1, 2, 3]]))
     np.testing.assert_array_equal(got, conf)
+
+
+def _most_confident_points_naive(conf, frame, points, labels, n_frames, min_confidence):
+    """One label and one frame at a time."""
+    out = np.full((n_frames, len(labels), 3), np.nan, np.float32)
+    for j, m in enumerate(labels):
+        for f in range(n_frames):
+            rows = np.nonzero(frame == f)[0]
+            if len(rows) == 0:
+                continue
+            c = conf[rows, m]
+            top = rows[c == c.max()][-1]  # of tied points, the last
+            if conf[top, m] >= min_confidence:
+                out[f, j] = points[top]
+    return out
+
+
+@pytest.mark.parametrize("sorted_frames", [True, False])
+def test_most_confident_points_match_naive(rng, sorted_frames):
+    V, F = 400, 30
+    frame = rng.integers(0, F + 5, V)  # some frames without points
+    frame = np.sort(frame) if sorted_frames else frame
+    conf = rng.random((V, 12)).astype(np.float32)
+    conf[rng.random((V, 12)) < 0.3] = 0.5  # ties
+    points = rng.normal(size=(V, 3)).astype(np.float32)
+    got = most_confident_points(conf, frame, points, [0, 3, 5, 11], F + 5, 0.4)
+    np.testing.assert_array_equal(got, _most_confident_points_naive(conf, frame, points, [0, 3, 5, 11], F + 5, 0.4))
+    assert most_confident_points(conf, frame, points, [], F, 0.4).shape == (F, 0, 3)

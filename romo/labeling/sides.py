@@ -34,15 +34,20 @@ def side_pairs(names) -> np.ndarray:
 def most_confident_points(conf: np.ndarray, frame: np.ndarray, points: np.ndarray, labels, n_frames: int,
                           min_confidence: float) -> np.ndarray:
     """(n_frames, M, 3): for each of the M labels, the point of each frame with its highest
-    confidence, where that reaches min_confidence (NaN elsewhere).
-    conf (V, L + 1) confidences, frame (V,) frame of each point, points (V, 3)."""
+    confidence, where that reaches min_confidence (NaN elsewhere; of tied points, the
+    last). conf (V, L + 1) confidences, frame (V,) frame of each point, points (V, 3)."""
+    labels = np.asarray(labels, np.int64).reshape(-1)
     out = np.full((n_frames, len(labels), 3), np.nan, np.float32)
-    for j, m in enumerate(labels):
-        c = conf[:, m]
-        best = np.full(n_frames, -1.0)
-        np.maximum.at(best, frame, c)
-        hit = (c >= min_confidence) & (c == best[frame])
-        out[frame[hit], j] = points[hit]
+    if not len(labels) or not len(conf):
+        return out
+    c = conf[:, labels]  # (V, M)
+    best = np.full((n_frames, len(labels)), -np.inf, c.dtype)
+    order = np.argsort(frame, kind="stable") if (np.diff(frame) < 0).any() else np.arange(len(frame))
+    f = frame[order]
+    starts = np.nonzero(np.r_[True, f[1:] != f[:-1]])[0]
+    best[f[starts]] = np.maximum.reduceat(c[order], starts, axis=0)  # per frame and label (np.maximum.at is slower)
+    v, j = np.nonzero((c >= min_confidence) & (c == best[frame]))
+    out[frame[v], j] = points[v]
     return out
 
 

@@ -98,6 +98,19 @@ PART_MOTION_CONFIDENCE = 0.3  # a label's most confident point of a frame marks 
 GROUP_SHIFT = 1000.0  # metres between the tracking spaces of the parts followed (PartMotion)
 
 
+def _median_of_finite(x: np.ndarray) -> np.ndarray:
+    """(T, 3): per row and coordinate the median over axis 1 of x (T, M, 3) of its finite
+    values (rows are all-finite or all-NaN per entry); 0 where there are none
+    (np.nanmedian's result, without its per-slice cost)."""
+    if x.shape[1] == 0:
+        return np.zeros((len(x), 3))
+    s = np.sort(x, axis=1)  # NaN sorts last
+    n = np.isfinite(s).sum(1)  # (T, 3)
+    lo = np.take_along_axis(s, np.maximum((n - 1) // 2, 0)[:, None], 1)[:, 0]
+    hi = np.take_along_axis(s, np.minimum(n // 2, x.shape[1] - 1)[:, None], 1)[:, 0]
+    return np.where(n > 0, 0.5 * (lo + hi), 0.0)
+
+
 class PartMotion:
     """Tracking positions that follow each part (the body, each hand), so that its markers
     can be tracked with a tighter threshold however fast the part moves (label_batches).
@@ -139,12 +152,7 @@ class PartMotion:
                                       PART_MOTION_CONFIDENCE).astype(np.float64)
         pos = np.concatenate([self._last[k][None], found])
         step = pos[1:] - pos[:-1]  # (T, M, 3), NaN where a label is missing in either frame
-        seen = np.isfinite(step[..., 0])
-        moved = np.zeros((n_frames, 3))
-        rows = seen.any(1)
-        if rows.any():
-            moved[rows] = np.nanmedian(step[rows], axis=1)
-        out = self._offset[k] + np.cumsum(moved, axis=0)
+        out = self._offset[k] + np.cumsum(_median_of_finite(step), axis=0)
         if n_frames:
             self._last[k], self._offset[k] = found[-1], out[-1]
         return out
