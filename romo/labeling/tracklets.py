@@ -32,7 +32,10 @@ class TrackletConfig:
         12 mm with follow_hands (16 training-split takes): 97.66 / 92.08 at 0.5,
         97.73 / 92.19 at 0.75, 97.73 / 92.28 at 1, 97.73 / 92.30 at 2 (no threshold);
         1 keeps out only edges between points of opposed features.
-    lam: metres per unit of 1 - cos in the edge weight.
+    lam: metres per unit of 1 - cos in the edge weight (the order in which edges merge).
+        With the body and hands followed (16 training-split takes): 97.83 / 92.18 at 0,
+        97.87 / 92.39 at 0.02, 97.87 / 92.26 at 0.05, 97.89 / 92.31 at 0.1,
+        97.94 / 92.37 at 0.2, 97.91 / 92.32 at 0.5.
     q: order of the L-q norm that pools confidences per tracklet (0: voting, each member
         one vote for its arg-max, the dustbin included). Voting is the default: on 16
         training-split synthetic takes with the third default model (dustbin weight 0.5,
@@ -66,7 +69,7 @@ class TrackletConfig:
     th_pos: float = 0.05
     th_pos_hand: float = 0.012
     th_fet: float = 1.0
-    lam: float = 0.05
+    lam: float = 0.2
     q: float = 0.0
     split_conflicts: bool = True
     follow_hands: bool = True
