@@ -97,7 +97,10 @@ def tracklets_of(points: np.ndarray, offsets: np.ndarray, rate: float, config: T
                                    th_fet=config.th_fet, lam=config.lam)
 
 
-PART_MOTION_CONFIDENCE = 0.3  # a label's most confident point of a frame marks it when at least this sure
+# A label's most confident point of a frame marks it when at least this sure (sixth default
+# model, 16 training-split takes, body / hand F1: 98.05 / 92.20 at 0.15, 98.07 / 92.22 at 0.3,
+# 98.06 / 92.15 at 0.5).
+PART_MOTION_CONFIDENCE = 0.3
 GROUP_SHIFT = 1000.0  # metres between the tracking spaces of the parts followed (PartMotion)
 
 
