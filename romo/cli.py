@@ -101,6 +101,20 @@ def _eval_tracklets(args: argparse.Namespace) -> int:
     return 0
 
 
+def _label_config(args: argparse.Namespace):
+    """The LabelConfig of `romo label`'s options (the ablations of `romo eval label`)."""
+    import dataclasses
+
+    from romo.labeling.pipeline import LabelConfig
+
+    config = LabelConfig()
+    tracklets = dataclasses.replace(config.tracklets, q=args.q) if args.q is not None else config.tracklets
+    if args.no_follow:
+        tracklets = dataclasses.replace(tracklets, follow_body=False, follow_hands=False)
+    return dataclasses.replace(config, use_tracklets=not args.single_frame, use_features=not args.no_features,
+                               batch_frames=args.batch_frames, tracklets=tracklets)
+
+
 def _label(args: argparse.Namespace) -> int:
     import os
 
@@ -111,10 +125,11 @@ def _label(args: argparse.Namespace) -> int:
 
     if os.path.abspath(args.input) == os.path.abspath(args.output):
         raise ValueError("the output must not overwrite the input file")
+    config = _label_config(args)
     model = load_model(args.model)
     cap = read_c3d(args.input)
     points, offsets = cap.raw_cloud()
-    labeled = label_take(RawTake(points, offsets, cap.rate), model)
+    labeled = label_take(RawTake(points, offsets, cap.rate), model, config)
     write_c3d(args.output, model.marker_names, labeled.markers, cap.rate)
     seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
     print(f"{args.output}: {cap.n_frames} frames, {len(points)} points, {100 * seen:.1f}% labeled")
@@ -248,6 +263,12 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("input")
     lab.add_argument("-o", "--output", required=True)
     lab.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
+    lab.add_argument("--single-frame", action="store_true", help="no tracklets: every point labeled alone")
+    lab.add_argument("--no-features", action="store_true", help="tracklets from positions only (lambda = 0)")
+    lab.add_argument("--q", type=float, help="order of the L-q pooling over a tracklet (default 0: voting)")
+    lab.add_argument("--no-follow", action="store_true",
+                     help="track in world positions, not in frames that follow the body and each hand")
+    lab.add_argument("--batch-frames", type=int, default=256, help="frames per network batch (default 256)")
     lab.set_defaults(func=_label)
 
     bun = sub.add_parser("bundle", help="bundle `romo train` checkpoints into one labeling model file")
