@@ -287,7 +287,8 @@ def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_pat
     assert main(["eval", "label", "--model", str(tiny_model_file), "--baseline", str(whole), "--data", str(shared_data),
                  "--profiles", "production", "--takes", "1", "--frames", "40"]) == 0
     out = capsys.readouterr().out
-    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=1", "q=2", "thumb-side", "steady rotations", "SOMA-like"):
+    for row in ("full (tracklets", "without tracklets", "lambda=0", "q=1", "q=2", "world positions", "thumb-side",
+                "steady rotations", "SOMA-like"):
         assert row in out
     assert "body F1" in out and "hand F1" in out
 

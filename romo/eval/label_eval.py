@@ -1,7 +1,8 @@
 """`romo eval label`: label accuracy on held-out synthetic takes, with ablations.
 
 The networks run once per take and network configuration (LabelConfig.network_stages);
-the ablations of the stages after them (thumb-side test, tracklets, labels) work on
+the ablations of the stages after them (thumb-side test, tracklets and how they
+follow the parts, labels) work on
 the same confidences and features (labels_from_confidences), so those rows differ
 by those stages alone. The rows without steady rotations, with every routed point in
 the hand nets and without the wrist routing change network stages, so each costs one
@@ -26,6 +27,8 @@ ABLATIONS = {
     "without the feature term (lambda=0)": dataclasses.replace(_FULL, use_features=False),
     "q=1": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=1.0)),
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
+    "tracked in world positions (6 cm, 3 mm)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
+        _FULL.tracklets, follow_body=False, follow_hands=False, th_pos=0.06, th_pos_hand=0.003)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, split_conflicts=False)),
     "with the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=True),
