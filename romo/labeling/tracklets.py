@@ -15,7 +15,8 @@ class TrackletConfig:
     window_s: seconds spanned by the edge window; W = max(1, round(window_s * rate)) frames.
         A tracklet is a clique over its window, so th_pos must cover how far a marker
         moves in window_s (else tracklets break every W frames).
-    th_pos: metres, the largest distance of two points of one tracklet within the window.
+    th_pos: metres, the largest distance of two points of one tracklet within the window,
+        measured in the body's moving frame when follow_body is on.
     th_pos_hand: metres, th_pos for the points a labeler sees as fingers (most of their
         confidence on hand labels; see pipeline.label_batches), measured in their hand's
         moving frame when follow_hands is on. Finger markers sit 1-2 cm apart, so in world
@@ -50,7 +51,6 @@ class TrackletConfig:
         a ghost. With the fourth default model, 5.3 % of the finger points on 8
         training-split takes were ghosts for that reason alone; on 16 training-split
         takes splitting raised body / hand F1 from 94.57 / 88.05 to 95.38 / 88.09.
-
     follow_body: track the body's points in a frame that follows the body the same way
         (PartMotion; th_pos is then measured there). With the fifth default model and the
         hands followed, on 16 training-split takes, body / hand F1: 97.73 / 92.28 without
