@@ -268,7 +268,10 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--q", type=float, help="order of the L-q pooling over a tracklet (default 0: voting)")
     lab.add_argument("--no-follow", action="store_true",
                      help="track in world positions, not in frames that follow the body and each hand")
-    lab.add_argument("--batch-frames", type=int, default=256, help="frames per network batch (default 256)")
+    from romo.labeling.pipeline import LabelConfig
+
+    lab.add_argument("--batch-frames", type=int, default=LabelConfig.batch_frames,
+                     help=f"frames per network batch (default {LabelConfig.batch_frames})")
     lab.set_defaults(func=_label)
 
     bun = sub.add_parser("bundle", help="bundle `romo train` checkpoints into one labeling model file")

@@ -148,10 +148,11 @@ class PartMotion:
         self._last = [np.full((len(g), 3), np.nan) for g in self.groups]
         self._offset = [np.zeros(3) for _ in self.groups]
 
-    def offsets(self, k: int, confidences: np.ndarray, points: np.ndarray, frame: np.ndarray,
-                n_frames: int) -> np.ndarray:
+    def _advance(self, k: int, confidences: np.ndarray, points: np.ndarray, frame: np.ndarray,
+                 n_frames: int) -> np.ndarray:
         """(n_frames, 3) float64 metres: part k's summed displacement at each frame of the
-        next batch (frame (P,) of each point, confidences (P, L + 1), points (P, 3))."""
+        next batch (frame (P,) of each point, confidences (P, L + 1), points (P, 3)); the
+        state moves on to the batch's end."""
         from romo.labeling.sides import most_confident_points
 
         found = most_confident_points(confidences, frame, points, self.groups[k], n_frames,
@@ -183,7 +184,7 @@ class PartMotion:
         out = np.asarray(points, np.float64).copy()
         mass = confidences[:, :-1].sum(1)
         for k, labels in enumerate(self.groups):
-            off = self.offsets(k, confidences, points, frame, T)
+            off = self._advance(k, confidences, points, frame, T)
             mine = confidences[:, labels].sum(1) > 0.5 * mass
             out[mine] += GROUP_SHIFT * np.eye(3)[k] - off[frame[mine]]
         return out.astype(np.float32)
