@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from romo import kernels
+from romo.labeling.sides import most_confident_points
 
 
 @dataclass(frozen=True)
@@ -153,8 +154,6 @@ class PartMotion:
         """(n_frames, 3) float64 metres: part k's summed displacement at each frame of the
         next batch (frame (P,) of each point, confidences (P, L + 1), points (P, 3)); the
         state moves on to the batch's end."""
-        from romo.labeling.sides import most_confident_points
-
         found = most_confident_points(confidences, frame, points, self.groups[k], n_frames,
                                       PART_MOTION_CONFIDENCE).astype(np.float64)
         pos = np.concatenate([self._last[k][None], found])
@@ -181,7 +180,7 @@ class PartMotion:
             raise ValueError(f"label {top} of the groups: expected below the {confidences.shape[1] - 1} labels of the confidences")
         T = len(offsets) - 1
         frame = np.repeat(np.arange(T), np.diff(offsets))
-        out = np.asarray(points, np.float64).copy()
+        out = np.array(points, np.float64)
         mass = confidences[:, :-1].sum(1)
         for k, labels in enumerate(self.groups):
             off = self._advance(k, confidences, points, frame, T)
