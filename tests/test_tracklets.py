@@ -4,7 +4,8 @@ from reference import cluster_tracklets_ref, moving_markers, tracklet_edges_ref,
 
 from romo.kernels import (build_tracklets, label_candidates, labels_from_candidates, tracklet_edges, tracklet_labels,
                           tracklet_score_sums)
-from romo.labeling.tracklets import GROUP_SHIFT, PartMotion, ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.tracklets import (GROUP_SHIFT, MATCH_ITERATIONS, MATCH_MIN_PAIRS, PartMotion, ScorePool, TrackletConfig,
+                                     TrackletStream, _matched_steps)
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -473,7 +474,86 @@ def test_following_the_hands_keeps_fast_finger_tracklets_whole(rng):
     assert lengths[True] > 50 and purity[True] == 1.0
 
 
+def _matched_steps_naive(step, before, after, radius):
+    """Frame by frame, point by point: the reference for tracklets._matched_steps."""
+    step = np.array(step, np.float64)
+    for t in range(len(step)):
+        a = after[t][np.isfinite(after[t, :, 0])]
+        b = before[t][np.isfinite(before[t, :, 0])]
+        if not len(a) or not len(b):
+            continue
+        for _ in range(MATCH_ITERATIONS):
+            residual = []
+            for x in a:
+                d = [np.linalg.norm(x - step[t] - y) for y in b]
+                j = int(np.argmin(d))
+                if d[j] <= radius:
+                    residual.append(x - step[t] - b[j])
+            if len(residual) >= MATCH_MIN_PAIRS:
+                step[t] += np.median(np.array(residual), axis=0)
+    return step
+
+
+def test_matched_steps_match_the_naive_loop(rng):
+    T, m = 30, 9
+    before = rng.normal(0, 0.03, (T, m, 3))
+    true_step = rng.normal(0, 0.02, (T, 3))
+    after = before[:, rng.permutation(m)] + true_step[:, None] + rng.normal(0, 0.002, (T, m, 3))
+    for arr in (before, after):  # frames with missing points, some with fewer than MATCH_MIN_PAIRS
+        arr[rng.random((T, m)) < 0.3] = np.nan
+    before[3, 1:] = np.nan
+    step = true_step + rng.normal(0, 0.01, (T, 3))  # the labels' steps, off by about a centimetre
+    for radius in (0.005, 0.02, 0.1):
+        fast = _matched_steps(step, before, after, radius)
+        np.testing.assert_allclose(fast, _matched_steps_naive(step, before, after, radius), atol=1e-12)
+    np.testing.assert_array_equal(_matched_steps(step, before, after, 0.02)[3], step[3])  # one pair: kept
+    # with a radius wider than the labels' error the refined steps are those of the points
+    err = np.abs(_matched_steps(step, before, after, 0.04) - true_step)[np.isfinite(after[:, :, 0]).sum(1) >= 5]
+    assert np.median(err) < 0.002 < np.median(np.abs(step - true_step))
+
+
+def test_hand_motion_refined_by_points_where_labels_swap(rng):
+    # one hand of 6 markers in an irregular shape on a walk of 1 cm steps; in every other
+    # frame the labeler gives each marker the label of the one after next: the labels' median
+    # step is then off by centimetres, while the points themselves barely moved
+    T, M = 60, 6
+    shape = np.array([[0.0, 0.0, 0.0], [0.035, 0.01, 0.0], [0.05, 0.045, 0.01], [0.01, 0.06, -0.01],
+                      [-0.03, 0.035, 0.02], [0.02, 0.025, 0.05]])
+    walk = rng.normal(0, 0.01, (T, 3)).cumsum(0)
+    pts = (walk[:, None] + shape[None]).reshape(-1, 3).astype(np.float32)
+    off = np.arange(T + 1, dtype=np.int64) * M
+    truth = np.tile(np.arange(M), T)
+    given = np.where(np.repeat(np.arange(T) % 2 == 1, M), (truth + 2) % M, truth)
+    conf = np.zeros((T * M, M + 1), np.float32)
+    conf[np.arange(T * M), given] = 0.9
+    conf[:, -1] = 0.1
+    spread = lambda track: max(np.ptp(track[truth == m], axis=0).max() for m in range(M))  # noqa: E731
+    plain = PartMotion([np.arange(M)]).positions(pts, off, conf)
+    refined = PartMotion([np.arange(M)], [0.03]).positions(pts, off, conf)
+    assert spread(plain) > 0.01  # the labels' steps: each marker jumps by centimetres
+    assert spread(refined) < 5e-4  # the points' steps: the walk is taken out (float32 at 1 km)
+
+
+def test_refined_hand_motion_is_the_same_batch_by_batch(rng):
+    pts, off, truth, conf, _ = _fast_hands(60, rng, drop=0.3)
+    conf[rng.random(len(conf)) < 0.2, -1] = 1.0  # some points' labels lost: their steps come from the points
+    whole = PartMotion(HANDS, [0.03, 0.03]).positions(pts, off, conf)
+    for batch in (1, 7, 25):
+        motion = PartMotion(HANDS, [0.03, 0.03])
+        parts = []
+        for t0 in range(0, 60, batch):
+            t1 = min(60, t0 + batch)
+            a, b = off[t0], off[t1]
+            parts.append(motion.positions(pts[a:b], off[t0:t1 + 1] - a, conf[a:b]))
+        np.testing.assert_allclose(np.concatenate(parts), whole, atol=1e-4)
+
+
 def test_part_motion_rejects_bad_input():
+    for radius in ([0.01], [0.01, -0.01], [np.nan, 0.01]):
+        with pytest.raises(ValueError, match="match_radius"):
+            PartMotion(HANDS, radius)
+    with pytest.raises(ValueError, match="hand_match_radius"):
+        TrackletConfig(hand_match_radius=-0.01)
     with pytest.raises(ValueError, match="confidences"):
         PartMotion(HANDS).positions(np.zeros((4, 3), np.float32), np.array([0, 4]), np.zeros((3, 14), np.float32))
     with pytest.raises(ValueError, match="at most 3"):

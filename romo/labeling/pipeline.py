@@ -569,7 +569,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     followed = [k for k, on in ((0, config.tracklets.follow_body), (1, config.tracklets.follow_hands),
                                 (2, config.tracklets.follow_hands)) if on]
     if stream is not None and followed and parts is not None:
-        motion = PartMotion([np.nonzero(np.asarray(parts) == k)[0] for k in followed])
+        motion = PartMotion([np.nonzero(np.asarray(parts) == k)[0] for k in followed],
+                            [config.tracklets.hand_match_radius if k > 0 else 0.0 for k in followed])
     pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts)
     done = 0
     for t0, t1, c, f in batches:

@@ -57,6 +57,17 @@ class TrackletConfig:
         hands followed, on 16 training-split takes, body / hand F1: 97.73 / 92.28 without
         it at 6 cm (97.43 at 4.5 cm); with it 97.55 at 3 cm, 97.78 at 4 cm, 97.87 at
         4.5 cm, 97.87 / 92.31 at 5 cm, 97.72 at 6 cm.
+    hand_match_radius: metres; with follow_hands, each hand's per-frame step (from its
+        labels' most confident points) is refined by pairing its points with their
+        nearest points of the frame before within this radius (PartMotion,
+        _matched_steps); 0 turns it off. Not scaled with the frame rate: it bounds the
+        error of the labels' step, not the motion. With the seventh default model on 16
+        training-split takes, body / hand F1: 98.29 / 92.36 without it, 98.29 / 92.97 at
+        4.5 cm (grab takes 97.94 / 91.62 -> 97.95 / 92.48); in an offline version that
+        left each batch's first frame unrefined, 98.30 / 92.73 at 3 cm, 98.29 / 92.94 at
+        4.5 cm, 98.29 / 92.95 at 6 cm, 92.97 with three iterations. On 8 of those takes,
+        hand steps from the true points (an oracle) gave 90.04 against 88.59 without
+        refinement and 89.35 offline at 4.5 cm.
 
     th_pos without any following (positions only) was measured on the labeled real
     captures of ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s,
@@ -75,11 +86,13 @@ class TrackletConfig:
     split_conflicts: bool = True
     follow_hands: bool = True
     follow_body: bool = True
+    hand_match_radius: float = 0.045
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
-                and self.q >= 0):
-            raise ValueError(f"TrackletConfig: expected window_s, th_pos, th_pos_hand > 0 and th_fet, lam, q >= 0, got {self}")
+                and self.q >= 0 and self.hand_match_radius >= 0):
+            raise ValueError("TrackletConfig: expected window_s, th_pos, th_pos_hand > 0 and th_fet, lam, q >= 0 "
+                             f"and hand_match_radius >= 0, got {self}")
 
     def window(self, rate: float) -> int:
         """The edge window in frames at `rate` Hz."""
@@ -118,6 +131,50 @@ def _median_of_finite(x: np.ndarray) -> np.ndarray:
     return np.where(n > 0, 0.5 * (lo + hi), 0.0)
 
 
+def _pad_rows(x: np.ndarray, m: int) -> np.ndarray:
+    """(n, 3) -> (m, 3), m >= n: x with NaN rows after its end."""
+    out = np.full((m, 3), np.nan)
+    out[:len(x)] = x
+    return out
+
+
+def _padded_frames(points: np.ndarray, frame: np.ndarray, n_frames: int, at_least: int = 1) -> np.ndarray:
+    """(T, m, 3): the points (P, 3) of each frame (frame (P,) ascending), m the most in one
+    frame (at least at_least), NaN rows after a frame's last."""
+    count = np.bincount(frame, minlength=n_frames)
+    out = np.full((n_frames, max(int(count.max(initial=0)), at_least, 1), 3), np.nan)
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    out[frame, np.arange(len(frame)) - start[frame]] = points
+    return out
+
+
+MATCH_ITERATIONS = 2
+MATCH_MIN_PAIRS = 3
+
+
+def _matched_steps(step: np.ndarray, before: np.ndarray, after: np.ndarray, radius: float) -> np.ndarray:
+    """A part's steps (T, 3) metres refined by its points: per frame, each point of `after`
+    (T, m, 3; NaN rows: none) is paired with the point of `before` (the frame before,
+    same layout) nearest to it once the step is taken out, if within `radius` metres,
+    and the step moves by the median residual of the pairs (a translation-only ICP,
+    MATCH_ITERATIONS times). A frame with fewer than MATCH_MIN_PAIRS pairs keeps its
+    step. Unlike the labels' most confident points, the nearest points need no label:
+    where the labeler swaps two fingers from one frame to the next, their most
+    confident points jump by the fingers' spacing while the points themselves do not."""
+    step = step.copy()
+    for _ in range(MATCH_ITERATIONS):
+        moved = after - step[:, None]  # (T, m, 3)
+        d = np.linalg.norm(moved[:, :, None] - before[:, None], axis=-1)  # (T, m, m'), NaN for padding
+        d = np.where(np.isnan(d), np.inf, d)
+        j = d.argmin(2)
+        near = np.take_along_axis(d, j[..., None], 2)[..., 0] <= radius  # (T, m)
+        residual = moved - np.take_along_axis(before, j[..., None], 1)
+        residual[~near] = np.nan
+        enough = near.sum(1) >= MATCH_MIN_PAIRS
+        step[enough] += _median_of_finite(residual[enough])
+    return step
+
+
 class PartMotion:
     """Tracking positions that follow each part (the body, each hand), so that its markers
     can be tracked with a tighter threshold however fast the part moves (label_batches).
@@ -132,33 +189,48 @@ class PartMotion:
     (0 where none is), summed over the take. The median of ten or more labels shrugs
     off a few wrong ones; a drift is harmless, since tracklets only compare points one
     edge window apart. On those takes, with the hand's rotation also taken out the same
-    way (Kabsch), finger tracklets did no better.
+    way (Kabsch), finger tracklets did no better. With a match radius, a part's step is
+    then refined by its points themselves (_matched_steps): each is paired with the
+    nearest point of the part in the frame before.
 
     A point belongs to a part when over half its label mass is on that part's labels;
     its tracking position is p - offset(frame) + GROUP_SHIFT along axis k (part k = 0,
     1, 2 of the groups given), so that no edge joins points of different parts. Other
-    points (ghosts, mostly) keep their positions. State (each label's last position and
-    the summed offset) carries from batch to batch.
+    points (ghosts, mostly) keep their positions. State (each label's last position,
+    the part's points in the last frame and the summed offset) carries from batch to
+    batch.
     """
 
-    def __init__(self, groups):
-        """groups: one (M_k,) array of label indices per part followed (at most 3)."""
+    def __init__(self, groups, match_radius=None):
+        """groups: one (M_k,) array of label indices per part followed (at most 3).
+        match_radius: per group, metres (0: none), the radius of the nearest-point
+        refinement of its steps (_matched_steps); None: 0 for every group."""
         self.groups = [np.asarray(g, np.int64) for g in groups]
         if len(self.groups) > 3:
             raise ValueError(f"groups: expected at most 3 parts (one axis each), got {len(self.groups)}")
+        radius = np.zeros(len(self.groups)) if match_radius is None else np.asarray(match_radius, np.float64)
+        if radius.shape != (len(self.groups),) or not (np.isfinite(radius) & (radius >= 0)).all():
+            raise ValueError(f"match_radius: expected {len(self.groups)} finite radii >= 0 (metres), got {match_radius}")
+        self.match_radius = radius
         self._last = [np.full((len(g), 3), np.nan) for g in self.groups]
         self._offset = [np.zeros(3) for _ in self.groups]
+        self._last_points = [np.zeros((0, 3)) for _ in self.groups]  # the part's points in the last frame seen
 
     def _advance(self, k: int, confidences: np.ndarray, points: np.ndarray, frame: np.ndarray,
-                 n_frames: int) -> np.ndarray:
+                 n_frames: int, mine: np.ndarray) -> np.ndarray:
         """(n_frames, 3) float64 metres: part k's summed displacement at each frame of the
-        next batch (frame (P,) of each point, confidences (P, L + 1), points (P, 3)); the
-        state moves on to the batch's end."""
+        next batch (frame (P,) of each point, confidences (P, L + 1), points (P, 3), mine
+        (P,) the points of part k); the state moves on to the batch's end."""
         found = most_confident_points(confidences, frame, points, self.groups[k], n_frames,
                                       PART_MOTION_CONFIDENCE).astype(np.float64)
         pos = np.concatenate([self._last[k][None], found])
-        step = pos[1:] - pos[:-1]  # (T, M, 3), NaN where a label is missing in either frame
-        out = self._offset[k] + np.cumsum(_median_of_finite(step), axis=0)
+        step = _median_of_finite(pos[1:] - pos[:-1])  # (T, M, 3) -> (T, 3); NaN where a label is missing in either frame
+        if self.match_radius[k] > 0 and n_frames:
+            part = _padded_frames(points[mine].astype(np.float64), frame[mine], n_frames, len(self._last_points[k]))
+            before = np.concatenate([_pad_rows(self._last_points[k], part.shape[1])[None], part[:-1]])  # (T, m, 3)
+            step = _matched_steps(step, before, part, self.match_radius[k])
+            self._last_points[k] = part[-1][np.isfinite(part[-1, :, 0])]
+        out = self._offset[k] + np.cumsum(step, axis=0)
         if n_frames:
             self._last[k], self._offset[k] = found[-1], out[-1]
         return out
@@ -183,8 +255,8 @@ class PartMotion:
         out = np.array(points, np.float64)
         mass = confidences[:, :-1].sum(1)
         for k, labels in enumerate(self.groups):
-            off = self._advance(k, confidences, points, frame, T)
             mine = confidences[:, labels].sum(1) > 0.5 * mass
+            off = self._advance(k, confidences, points, frame, T, mine)
             out[mine] += GROUP_SHIFT * np.eye(3)[k] - off[frame[mine]]
         return out.astype(np.float32)
 
