@@ -107,3 +107,29 @@ def test_a_hand_run_with_wrist_labels_starts_from_one_without(shared_data, tmp_p
     for k, v in first.items():
         if k != "labels":
             torch.testing.assert_close(grown[k], v, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.shared_data
+def test_a_deeper_run_starts_as_the_shallower_net(shared_data, tmp_path):
+    from romo.train.loop import build_model
+
+    train_labeler(TINY, shared_data, tmp_path / "a", max_bodies=2, log=lambda _: None)
+    init = str(tmp_path / "a" / "checkpoint.pt")
+    first = torch.load(init, weights_only=False)["model"]
+    deeper = dataclasses.replace(TINY, steps=1, lr=1e-12, depth=2, init_from=init)
+    train_labeler(deeper, shared_data, tmp_path / "b", max_bodies=2, log=lambda _: None)
+    grown = torch.load(tmp_path / "b" / "checkpoint.pt", weights_only=False)["model"]
+    assert set(first) < set(grown)
+    for k, v in first.items():
+        torch.testing.assert_close(grown[k], v, rtol=1e-4, atol=1e-6)
+    # the added blocks add nothing yet: the same scores as the shallower net on a cloud
+    torch.manual_seed(0)
+    shallow, deep = build_model(TINY), build_model(deeper)
+    shallow.load_state_dict(first)
+    deep.load_state_dict(grown)
+    pts = torch.randn(3, 20, 3) * 0.3
+    mask = torch.arange(20)[None] < torch.tensor([[20], [12], [5]])
+    with torch.no_grad():
+        (fa, sa), (fb, sb) = shallow.scores(pts, mask), deep.scores(pts, mask)
+    torch.testing.assert_close(sb, sa, rtol=1e-4, atol=1e-4)
+    assert any(grown[k].abs().sum() > 0 for k in grown if k.startswith("encoder.blocks.2."))  # not all zeroed

@@ -81,7 +81,8 @@ class LabelerTrainConfig:
         gives the body net whole clouds, so that it sees the hands next to the wrist
         and hand-back markers (the pipeline then routes every point to it).
     init_from: a `romo train` checkpoint of the same task and network size whose weights
-        start this run (fine-tuning); None: random initialisation.
+        start this run (fine-tuning), or of the same width and a smaller depth (the added
+        blocks start as identities, _deeper); None: random initialisation.
     """
 
     task: str = "labeler"
@@ -259,6 +260,29 @@ def build_model(cfg: LabelerTrainConfig):
 
 
 
+# The last layer of each residual branch of a PointEncoder's blocks (EdgeConv: out; a
+# SelfAttentionBlock: its attention's out_proj and its feed-forward's last Linear).
+_RESIDUAL_OUTPUTS = ("out.1.", "attn.out_proj.", "ff.2.")
+
+
+def _deeper(weights: dict, model) -> dict:
+    """A checkpoint's weights, grown to a deeper point encoder of the same width when the
+    model has more encoder blocks than they do: its blocks come first, and each added
+    block keeps its fresh weights except the last layer of each residual branch, zeroed,
+    so that the deeper net starts as the checkpoint's (each block adds its output to its
+    input) and learns what to add. Unchanged when no block is missing."""
+    own = model.state_dict()
+    prefix = "encoder.blocks."
+    missing = [k for k in own if k.startswith(prefix) and k not in weights]
+    if not missing or not any(k.startswith(prefix) for k in weights):
+        return weights
+    grown = dict(weights)
+    for k in missing:
+        rest = k[len(prefix):].split(".", 1)[1]
+        grown[k] = torch.zeros_like(own[k]) if rest.startswith(_RESIDUAL_OUTPUTS) else own[k]
+    return grown
+
+
 def _loss(model, batch, cfg: LabelerTrainConfig) -> torch.Tensor:
     from romo.nets.align import alignment_loss, canonical_loss
     from romo.nets.segment import segmentation_loss
@@ -326,6 +350,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
             grown = model.labels.detach().clone()
             grown[: old.shape[0]] = old
             weights["labels"] = grown
+        weights = _deeper(weights, model)
         try:
             model.load_state_dict(weights)
         except RuntimeError as e:
