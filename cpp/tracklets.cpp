@@ -135,11 +135,17 @@ TrackletGraph tracklet_graph(const float* points, const int64_t* offsets, int64_
       for (int64_t s = std::max<int64_t>(0, t - prm.window); s < t; ++s) {
         if (!trees[s]) continue;
         hits.clear();
-        RadiusCollector rc{th_p * th_p, &hits};
+        // A marker moves further over more frames: the thresholds grow with the gap.
+        const float scale = 1.f + prm.gap_growth * float(t - s - 1);
+        const float th_ps = th_p * scale;
+        RadiusCollector rc{th_ps * th_ps, &hits};
         trees[s]->findNeighbors(rc, points + 3 * p, SearchParams());
         for (const auto& h : hits) {
           const int32_t q = frames[s].global[h.first];
-          if (point_th_pos && h.second > point_th_pos[q] * point_th_pos[q]) continue;  // within the smaller of the two
+          if (point_th_pos) {  // within the smaller of the two
+            const float th_qs = point_th_pos[q] * scale;
+            if (h.second > th_qs * th_qs) continue;
+          }
           float w_fet = 0.f;
           if (features) {
             const float* a = unit.data() + p * d;

@@ -12,6 +12,7 @@ struct TrackletParams {
   float th_pos = 0.05f; // metres: edge only if ||p_m - p_n|| <= th_pos
   float th_fet = 1.0f;  // edge only if w_fet = 1 - cos(f_m, f_n) <= th_fet
   float lambda = 0.1f;  // metres per unit of w_fet in the weight w_pos + lambda * w_fet
+  float gap_growth = 0.f;  // an edge over g frames: thresholds times 1 + gap_growth * (g - 1)
 };
 
 // Candidate edges in compressed rows over the later point: for point p, its

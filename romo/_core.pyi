@@ -7,7 +7,7 @@ import numpy
 import numpy.typing
 import typing
 __all__: list[str] = ['build_tracklets', 'distance_descriptors', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'label_candidates', 'labels_from_candidates', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'tracklet_score_sums', 'twist_rotation', 'twist_swing']
-def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, fixed_ids: numpy.typing.ArrayLike | None = None, first_new_id: typing.SupportsInt | typing.SupportsIndex = 0, point_th_pos: numpy.typing.ArrayLike | None = None) -> numpy.ndarray:
+def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, fixed_ids: numpy.typing.ArrayLike | None = None, first_new_id: typing.SupportsInt | typing.SupportsIndex = 0, point_th_pos: numpy.typing.ArrayLike | None = None, gap_growth: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> numpy.ndarray:
     """
     Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
     
@@ -268,13 +268,14 @@ def swing_rotation(a: numpy.typing.ArrayLike, b: numpy.typing.ArrayLike) -> nump
     Returns:
         (..., 3, 3) rotations with R a/|a| = b/|b|.
     """
-def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, point_th_pos: numpy.typing.ArrayLike | None = None) -> tuple[numpy.ndarray, numpy.ndarray, numpy.ndarray]:
+def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, point_th_pos: numpy.typing.ArrayLike | None = None, gap_growth: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> tuple[numpy.ndarray, numpy.ndarray, numpy.ndarray]:
     """
     Candidate tracklet edges (RoMo Sec. 3.2, Eq. 2).
     
     Points m in frame i and n in frame j are joined when 0 < |i - j| <= window,
-    ||p_m - p_n|| <= th_pos and w_fet = 1 - cos(f_m, f_n) <= th_fet, with weight
-    w = ||p_m - p_n|| + lam * w_fet (w = ||p_m - p_n|| without features).
+    ||p_m - p_n|| <= th_pos * (1 + gap_growth * (|i - j| - 1)) and
+    w_fet = 1 - cos(f_m, f_n) <= th_fet, with weight w = ||p_m - p_n|| + lam * w_fet
+    (w = ||p_m - p_n|| without features).
     
     Args:
         points: (P, 3) float32 metres, all frames flat; rows with NaN are ignored.
@@ -284,6 +285,8 @@ def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLi
         point_th_pos: (P,) float metres, or None: per-point distance thresholds in
             place of th_pos; two points are joined only within the smaller of theirs
             (so fingers, 2 cm apart, can be held to less than the body's markers).
+        gap_growth: >= 0, the share of the threshold it grows by per frame of an edge
+            beyond the first (0: one threshold over the window).
     
     Returns:
         (later, earlier, weight): (E,) int64 point indices (later > earlier, in

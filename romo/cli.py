@@ -87,7 +87,8 @@ def _eval_tracklets(args: argparse.Namespace) -> int:
     from romo.io.c3d import read_c3d
     from romo.labeling.tracklets import TrackletConfig, tracklets_of
 
-    cfg = TrackletConfig(window_s=args.window_s, th_pos=args.th_pos)
+    # One threshold over the window (no growth): the setting its 6 cm was chosen with.
+    cfg = TrackletConfig(window_s=args.window_s, th_pos=args.th_pos, window_growth=0.0)
     print(f"# tracklets from positions only: window {cfg.window_s:.4g} s, th_pos {cfg.th_pos:g} m")
     for path in args.files:
         cap = read_c3d(path)

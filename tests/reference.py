@@ -106,9 +106,11 @@ def edge_features_naive(x, idx, counts=None):
 
 
 # ------------------------------------------------------------------ tracklets
-def tracklet_edges_ref(points, offsets, features=None, window=8, th_pos=0.05, th_fet=1.0, lam=0.1, point_th_pos=None):
+def tracklet_edges_ref(points, offsets, features=None, window=8, th_pos=0.05, th_fet=1.0, lam=0.1, point_th_pos=None,
+                       gap_growth=0.0):
     """Edges frame pair by frame pair with broadcasting, float64. Returns later, earlier, weight, w_pos, w_fet.
-    point_th_pos: (P,) per-point thresholds (a pair within the smaller of its two), or None."""
+    point_th_pos: (P,) per-point thresholds (a pair within the smaller of its two), or None;
+    over a gap of g frames the thresholds are times 1 + gap_growth * (g - 1)."""
     points = np.asarray(points, np.float64)
     T = len(offsets) - 1
     unit = None
@@ -124,11 +126,12 @@ def tracklet_edges_ref(points, offsets, features=None, window=8, th_pos=0.05, th
             if a1 == a0 or b1 == b0:
                 continue
             D = np.linalg.norm(points[a0:a1, None, :] - points[None, b0:b1, :], axis=-1)
+            scale = 1.0 + gap_growth * (t - s - 1)
             if point_th_pos is None:
-                ok = D <= th_pos  # False for NaN rows
+                ok = D <= th_pos * scale  # False for NaN rows
             else:
                 th = np.asarray(point_th_pos, np.float64)
-                ok = D <= np.minimum(th[a0:a1, None], th[None, b0:b1])
+                ok = D <= np.minimum(th[a0:a1, None], th[None, b0:b1]) * scale
             wf = np.zeros_like(D)
             if unit is not None:
                 wf = np.maximum(0.0, 1.0 - unit[a0:a1] @ unit[b0:b1].T)

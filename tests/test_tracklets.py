@@ -41,6 +41,39 @@ def test_edges_match_reference(rng, with_features):
     assert gaps.min() >= 1 and gaps.max() <= PARAMS["window"]
 
 
+def test_thresholds_growing_with_the_gap_match_reference(rng):
+    pts, off, truth = moving_markers(40, 12, rng, n_ghosts=3, drop=0.2, speed=0.02)
+    th = np.where(truth % 2 == 0, 0.03, 0.08).astype(np.float32)
+    frame = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    for point_th in (None, th):
+        kw = dict(window=4, th_pos=0.05, th_fet=0.6, lam=0.2, point_th_pos=point_th, gap_growth=0.4)
+        later, earlier, w = tracklet_edges(pts, off, None, **kw)
+        r_later, r_earlier, r_w, r_pos, _ = tracklet_edges_ref(pts, off, None, **kw)
+        base = 0.05 if point_th is None else np.minimum(th[r_later], th[r_earlier])
+        limit = base * (1 + 0.4 * (frame[r_later] - frame[r_earlier] - 1))
+        near = np.abs(r_pos - limit) < 1e-5
+        ours = edge_set(later, earlier)
+        assert edge_set(r_later[~near], r_earlier[~near]) <= ours <= edge_set(r_later, r_earlier)
+        flat = edge_set(*tracklet_edges(pts, off, None, **{**kw, "gap_growth": 0.0})[:2])
+        assert flat < ours  # more edges over longer gaps, the same over one frame
+        one = frame[later] - frame[earlier] == 1
+        assert edge_set(later[one], earlier[one]) == {e for e in flat if frame[e[0]] - frame[e[1]] == 1}
+        ids = build_tracklets(pts, off, None, **kw)
+        np.testing.assert_array_equal(ids, cluster_tracklets_ref(later, earlier, w, off, 4, np.isfinite(pts).all(1)))
+    for bad in (-0.1, np.nan, np.inf):
+        with pytest.raises(ValueError, match="gap_growth"):
+            build_tracklets(pts, off, gap_growth=bad)
+
+
+def test_window_growth_is_spread_over_the_window():
+    cfg = TrackletConfig(window_s=1 / 60, window_growth=0.5)
+    assert cfg.growth_per_frame(120.0) == 0.5  # W = 2: the second frame's edges at 1.5 th
+    assert cfg.growth_per_frame(240.0) == pytest.approx(0.5 / 3)  # W = 4: 1.5 th at the window's end
+    assert cfg.growth_per_frame(60.0) == 0.0  # W = 1: one threshold
+    with pytest.raises(ValueError, match="window_growth"):
+        TrackletConfig(window_growth=-1.0)
+
+
 @pytest.mark.parametrize("with_features", [False, True])
 def test_clustering_matches_reference(rng, with_features):
     pts, off, truth = moving_markers(60, 15, rng, n_ghosts=4, drop=0.15, speed=0.02)
@@ -267,7 +300,7 @@ def test_stream_keeps_tracklets_whole_across_batches(rng, with_features):
     pts, off, truth = moving_markers(240, 15, rng, n_ghosts=4, drop=0.1, speed=0.01)
     feats = noisy_features(truth, rng) if with_features else None
     cfg = TrackletConfig(window_s=4 / 120, th_pos=0.08, th_fet=0.6, lam=0.2)
-    kw = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
+    kw = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2, gap_growth=cfg.growth_per_frame(120.0))
     whole = build_tracklets(pts, off, feats, **kw)
     stream = TrackletStream(120.0, cfg)
     parts = []
@@ -370,7 +403,7 @@ def test_per_point_thresholds_match_reference(rng):
     ids = build_tracklets(pts, off, None, **kw, point_th_pos=th)
     np.testing.assert_array_equal(ids, cluster_tracklets_ref(later, earlier, w, off, 4, np.isfinite(pts).all(1)))
     # The stream takes them too, batch by batch: the same as the whole take here.
-    stream = TrackletStream(120.0, TrackletConfig(window_s=4 / 120, th_pos=0.08, th_fet=0.6, lam=0.2))
+    stream = TrackletStream(120.0, TrackletConfig(window_s=4 / 120, th_pos=0.08, th_fet=0.6, lam=0.2, window_growth=0.0))
     streamed = np.concatenate([stream.push(*_part(pts, off, t0, min(40, t0 + 40)), None, th[off[t0]:off[min(40, t0 + 40)]])
                                for t0 in (0,)])
     np.testing.assert_array_equal(streamed, ids)

@@ -42,12 +42,14 @@ Take check_take(const py::array& points_in, const py::array& offsets_in) {
   return t;
 }
 
-TrackletParams check_params(int64_t window, double th_pos, double th_fet, double lam) {
+TrackletParams check_params(int64_t window, double th_pos, double th_fet, double lam, double gap_growth) {
   if (window < 0) fail("window: expected >= 0 frames, got " + std::to_string(window));
   if (!(th_pos > 0) || !std::isfinite(th_pos)) fail("th_pos: expected a finite distance > 0 (metres), got " + std::to_string(th_pos));
   if (!(th_fet >= 0)) fail("th_fet: expected >= 0 (1 - cos lies in [0, 2]), got " + std::to_string(th_fet));
   if (!(lam >= 0) || !std::isfinite(lam)) fail("lam: expected a finite value >= 0, got " + std::to_string(lam));
-  return TrackletParams{window, float(th_pos), float(std::min(th_fet, 4.0)), float(lam)};
+  if (!(gap_growth >= 0) || !std::isfinite(gap_growth))
+    fail("gap_growth: expected a finite share >= 0, got " + std::to_string(gap_growth));
+  return TrackletParams{window, float(th_pos), float(std::min(th_fet, 4.0)), float(lam), float(gap_growth)};
 }
 
 struct Features {
@@ -158,9 +160,9 @@ void bind_tracklets(py::module_& m) {
   m.def(
       "tracklet_edges",
       [](const ArrayLike& points, const ArrayLike& offsets, const OptArray& features, int64_t window,
-         double th_pos, double th_fet, double lam, const OptArray& point_th_pos) -> Triple {
+         double th_pos, double th_fet, double lam, const OptArray& point_th_pos, double gap_growth) -> Triple {
         const Take t = check_take(points, offsets);
-        const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
+        const TrackletParams prm = check_params(window, th_pos, th_fet, lam, gap_growth);
         const Features f = check_features(features, t);
         const auto th = check_point_thresholds(point_th_pos, t);
         TrackletGraph g;
@@ -182,11 +184,13 @@ void bind_tracklets(py::module_& m) {
       },
       py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
       py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1, py::arg("point_th_pos") = py::none(),
+      py::arg("gap_growth") = 0.0,
       R"doc(Candidate tracklet edges (RoMo Sec. 3.2, Eq. 2).
 
 Points m in frame i and n in frame j are joined when 0 < |i - j| <= window,
-||p_m - p_n|| <= th_pos and w_fet = 1 - cos(f_m, f_n) <= th_fet, with weight
-w = ||p_m - p_n|| + lam * w_fet (w = ||p_m - p_n|| without features).
+||p_m - p_n|| <= th_pos * (1 + gap_growth * (|i - j| - 1)) and
+w_fet = 1 - cos(f_m, f_n) <= th_fet, with weight w = ||p_m - p_n|| + lam * w_fet
+(w = ||p_m - p_n|| without features).
 
 Args:
     points: (P, 3) float32 metres, all frames flat; rows with NaN are ignored.
@@ -196,6 +200,8 @@ Args:
     point_th_pos: (P,) float metres, or None: per-point distance thresholds in
         place of th_pos; two points are joined only within the smaller of theirs
         (so fingers, 2 cm apart, can be held to less than the body's markers).
+    gap_growth: >= 0, the share of the threshold it grows by per frame of an edge
+        beyond the first (0: one threshold over the window).
 
 Returns:
     (later, earlier, weight): (E,) int64 point indices (later > earlier, in
@@ -204,9 +210,9 @@ Returns:
       "build_tracklets",
       [](const ArrayLike& points, const ArrayLike& offsets, const OptArray& features, int64_t window,
          double th_pos, double th_fet, double lam, const OptArray& fixed_ids_in, int64_t first_new_id,
-         const OptArray& point_th_pos) -> py::array {
+         const OptArray& point_th_pos, double gap_growth) -> py::array {
         const Take t = check_take(points, offsets);
-        const TrackletParams prm = check_params(window, th_pos, th_fet, lam);
+        const TrackletParams prm = check_params(window, th_pos, th_fet, lam, gap_growth);
         const Features f = check_features(features, t);
         const auto th = check_point_thresholds(point_th_pos, t);
         py::array_t<int64_t, py::array::c_style> fixed;
@@ -237,7 +243,7 @@ Returns:
       },
       py::arg("points"), py::arg("offsets"), py::arg("features") = py::none(), py::arg("window") = 8,
       py::arg("th_pos") = 0.05, py::arg("th_fet") = 1.0, py::arg("lam") = 0.1, py::arg("fixed_ids") = py::none(),
-      py::arg("first_new_id") = 0, py::arg("point_th_pos") = py::none(),
+      py::arg("first_new_id") = 0, py::arg("point_th_pos") = py::none(), py::arg("gap_growth") = 0.0,
       R"doc(Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
 
 Edges as in tracklet_edges are taken in ascending weight (ties: by later,

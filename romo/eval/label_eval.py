@@ -28,7 +28,7 @@ ABLATIONS = {
     "q=1": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=1.0)),
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
     "tracked in world positions (6 cm, 3 mm)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
-        _FULL.tracklets, follow_body=False, follow_hands=False, th_pos=0.06, th_pos_hand=0.003)),
+        _FULL.tracklets, follow_body=False, follow_hands=False, th_pos=0.06, th_pos_hand=0.003, window_growth=0.0)),
     "hands followed by their labels alone (no matching)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, hand_match_radius=0.0)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(

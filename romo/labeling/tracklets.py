@@ -68,6 +68,15 @@ class TrackletConfig:
         4.5 cm, 98.29 / 92.95 at 6 cm, 92.97 with three iterations. On 8 of those takes,
         hand steps from the true points (an oracle) gave 90.04 against 88.59 without
         refinement and 89.35 offline at 4.5 cm.
+    window_growth: the thresholds (th_pos, th_pos_hand) grow over the edge window, from
+        themselves at one frame to (1 + window_growth) times at W frames, linearly
+        (growth_per_frame; none when W = 1): a marker moves further over two frames than
+        over one. With the hands matched (above), 16 training-split takes, body / hand
+        F1: 98.29 / 92.97 at 0, 98.28 / 93.01 at 0.25, 98.36 / 92.96 at 0.5, 98.32 / 92.62
+        at 0.75; 32 takes: 98.28 / 92.15 at 0, 98.48 / 92.13 at 0.5. Measured at 120 Hz
+        (W = 2). Positions only on the real 240 Hz captures (W = 4, 6 cm), purity
+        KneeltoProne01 / PronetoRun01 fell / rose from 99.95 / 98.10 % to 98.91 / 98.81 %
+        at 0.5, so `romo eval tracklets` keeps 0.
 
     th_pos without any following (positions only) was measured on the labeled real
     captures of ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s,
@@ -87,18 +96,25 @@ class TrackletConfig:
     follow_hands: bool = True
     follow_body: bool = True
     hand_match_radius: float = 0.045
+    window_growth: float = 0.5
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
-                and self.q >= 0 and self.hand_match_radius >= 0):
+                and self.q >= 0 and self.hand_match_radius >= 0 and self.window_growth >= 0):
             raise ValueError("TrackletConfig: expected window_s, th_pos, th_pos_hand > 0 and th_fet, lam, q >= 0 "
-                             f"and hand_match_radius >= 0, got {self}")
+                             f"and hand_match_radius, window_growth >= 0, got {self}")
 
     def window(self, rate: float) -> int:
         """The edge window in frames at `rate` Hz."""
         if not rate > 0:
             raise ValueError(f"rate: expected > 0 Hz, got {rate}")
         return max(1, int(round(self.window_s * rate)))
+
+    def growth_per_frame(self, rate: float) -> float:
+        """The thresholds' growth per frame of an edge beyond the first at `rate` Hz
+        (kernels.build_tracklets' gap_growth): window_growth spread over the window."""
+        W = self.window(rate)
+        return self.window_growth / (W - 1) if W > 1 else 0.0
 
 
 WORLD_TH_POS = 0.06  # metres: th_pos for tracklets from world positions alone (romo eval tracklets)
@@ -108,7 +124,7 @@ def tracklets_of(points: np.ndarray, offsets: np.ndarray, rate: float, config: T
                  features: np.ndarray | None = None) -> np.ndarray:
     """Tracklet id per point (P,) for a raw cloud (points (P, 3) metres, offsets (T + 1,)) at `rate` Hz."""
     return kernels.build_tracklets(points, offsets, features, window=config.window(rate), th_pos=config.th_pos,
-                                   th_fet=config.th_fet, lam=config.lam)
+                                   th_fet=config.th_fet, lam=config.lam, gap_growth=config.growth_per_frame(rate))
 
 
 # A label's most confident point of a frame marks it when at least this sure (sixth default
@@ -274,6 +290,7 @@ class TrackletStream:
     def __init__(self, rate: float, config: TrackletConfig = TrackletConfig()):
         self.config = config
         self.window = config.window(rate)
+        self.gap_growth = config.growth_per_frame(rate)
         self.n_tracklets = 0
         self._points = np.zeros((0, 3), np.float32)
         self._counts = np.zeros(0, np.int64)  # points per kept frame
@@ -321,7 +338,7 @@ class TrackletStream:
         all_th = np.concatenate([self._th, th])
         ids = kernels.build_tracklets(all_points, all_offsets, all_features, window=self.window, th_pos=c.th_pos,
                                       th_fet=c.th_fet, lam=c.lam, fixed_ids=self._ids, first_new_id=self.n_tracklets,
-                                      point_th_pos=all_th)
+                                      point_th_pos=all_th, gap_growth=self.gap_growth)
         self.n_tracklets = max(self.n_tracklets, int(ids.max(initial=-1)) + 1)
         # Keep the last `window` frames for the next push.
         keep_frames = min(self.window, len(counts))
