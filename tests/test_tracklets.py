@@ -455,11 +455,13 @@ def test_hand_motion_takes_out_each_hands_translation(rng):
     assert np.ptp(pts[truth == 3], axis=0).max() > 0.1
 
 
-def test_hand_motion_is_the_same_batch_by_batch(rng):
+@pytest.mark.parametrize("radius", [None, [0.03, 0.03]])
+def test_hand_motion_is_the_same_batch_by_batch(rng, radius):
     pts, off, truth, conf, _ = _fast_hands(60, rng, drop=0.3)
-    whole = PartMotion(HANDS).positions(pts, off, conf)
+    conf[rng.random(len(conf)) < 0.2, :-1] = 0.0  # some points lose their labels (and their hand)
+    whole = PartMotion(HANDS, radius).positions(pts, off, conf)
     for batch in (1, 7, 25):
-        motion = PartMotion(HANDS)
+        motion = PartMotion(HANDS, radius)
         parts = []
         for t0 in range(0, 60, batch):
             t1 = min(60, t0 + batch)
@@ -565,20 +567,6 @@ def test_hand_motion_refined_by_points_where_labels_swap(rng):
     refined = PartMotion([np.arange(M)], [0.03]).positions(pts, off, conf)
     assert spread(plain) > 0.01  # the labels' steps: each marker jumps by centimetres
     assert spread(refined) < 5e-4  # the points' steps: the walk is taken out (float32 at 1 km)
-
-
-def test_refined_hand_motion_is_the_same_batch_by_batch(rng):
-    pts, off, truth, conf, _ = _fast_hands(60, rng, drop=0.3)
-    conf[rng.random(len(conf)) < 0.2, -1] = 1.0  # some points' labels lost: their steps come from the points
-    whole = PartMotion(HANDS, [0.03, 0.03]).positions(pts, off, conf)
-    for batch in (1, 7, 25):
-        motion = PartMotion(HANDS, [0.03, 0.03])
-        parts = []
-        for t0 in range(0, 60, batch):
-            t1 = min(60, t0 + batch)
-            a, b = off[t0], off[t1]
-            parts.append(motion.positions(pts[a:b], off[t0:t1 + 1] - a, conf[a:b]))
-        np.testing.assert_allclose(np.concatenate(parts), whole, atol=1e-4)
 
 
 def test_part_motion_rejects_bad_input():
