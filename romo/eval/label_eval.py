@@ -31,6 +31,8 @@ ABLATIONS = {
         _FULL.tracklets, follow_body=False, follow_hands=False, th_pos=0.06, th_pos_hand=0.003, window_growth=0.0)),
     "hands followed by their labels alone (no matching)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, hand_match_radius=0.0)),
+    "one threshold over the edge window (no growth)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
+        _FULL.tracklets, window_growth=0.0)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, split_conflicts=False)),
     "with the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=True),
