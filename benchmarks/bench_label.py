@@ -2,10 +2,12 @@
 
     python benchmarks/bench_label.py [--quick] [--model PATH | --untrained]
 
-Runs romo.labeling.pipeline.label_take with the default model (or --model; --untrained:
+Runs the stages of romo.labeling.pipeline.label_take (label_batches over network_batches,
+as label_take does) with the default model (or --model; --untrained:
 freshly initialised networks of the default sizes, when no model is at hand) on a
 synthetic 73-marker take with ghosts, on 2 threads, and prints the time of the
-networks with their Sinkhorn and of the whole stage. Target: >= 2,000 frames/s.
+networks with their Sinkhorn (timed within the same run of the whole stage, batch by
+batch) and of the whole stage. Target: >= 2,000 frames/s.
 
 As a reference measured in the same run (the machines are shared and noisy), the
 same take goes through the shipped SOMA-like single-network model
@@ -25,7 +27,7 @@ import torch  # noqa: E402
 
 from romo import kernels  # noqa: E402
 from romo.bodies import default_template  # noqa: E402
-from romo.labeling.pipeline import LabelConfig, label_take, network_confidences  # noqa: E402
+from romo.labeling.pipeline import LabelConfig, label_batches, label_take, network_batches  # noqa: E402
 from romo.labeling.model import DEFAULT_MODEL, LabelingModel, load_model  # noqa: E402
 from romo.synth.corrupt import CorruptionProfile  # noqa: E402
 from romo.synth.motion import Motion  # noqa: E402
@@ -56,12 +58,22 @@ def main(argv=None):
     sizes = ",".join(f"{n}:{c['width']}x{c['depth']}" for n, c in model.configs.items())
     cfg = LabelConfig()
     label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), model, cfg)  # warm up
+    t_net = [0.0]
+
+    def timed(batches):
+        """The network batches, with the time spent making them added to t_net."""
+        while True:
+            t = time.perf_counter()
+            item = next(batches, None)
+            t_net[0] += time.perf_counter() - t
+            if item is None:
+                return
+            yield item
+
     t0 = time.perf_counter()
-    network_confidences(model, raw, cfg)
-    t_net = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    label_take(raw, model, cfg)
+    label_batches(raw, timed(network_batches(model, raw, cfg)), tuple(model.marker_names), cfg, model.parts)
     t_all = time.perf_counter() - t0
+    t_net = t_net[0]
     reference = load_model(DEFAULT_MODEL.parent / "baseline_soma_like.pt")
     single = LabelConfig(use_tracklets=False)
     label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), reference, single)
