@@ -147,18 +147,11 @@ def _median_of_finite(x: np.ndarray) -> np.ndarray:
     return np.where(n > 0, 0.5 * (lo + hi), 0.0)
 
 
-def _pad_rows(x: np.ndarray, m: int) -> np.ndarray:
-    """(n, 3) -> (m, 3), m >= n: x with NaN rows after its end."""
-    out = np.full((m, 3), np.nan)
-    out[:len(x)] = x
-    return out
-
-
-def _padded_frames(points: np.ndarray, frame: np.ndarray, n_frames: int, at_least: int = 1) -> np.ndarray:
+def _padded_frames(points: np.ndarray, frame: np.ndarray, n_frames: int) -> np.ndarray:
     """(T, m, 3): the points (P, 3) of each frame (frame (P,) ascending), m the most in one
-    frame (at least at_least), NaN rows after a frame's last."""
+    frame, NaN rows after a frame's last."""
     count = np.bincount(frame, minlength=n_frames)
-    out = np.full((n_frames, max(int(count.max(initial=0)), at_least, 1), 3), np.nan)
+    out = np.full((n_frames, max(int(count.max(initial=0)), 1), 3), np.nan)
     start = np.concatenate([[0], np.cumsum(count)[:-1]])
     out[frame, np.arange(len(frame)) - start[frame]] = points
     return out
@@ -242,10 +235,12 @@ class PartMotion:
         pos = np.concatenate([self._last[k][None], found])
         step = _median_of_finite(pos[1:] - pos[:-1])  # (T, M, 3) -> (T, 3); NaN where a label is missing in either frame
         if self.match_radius[k] > 0 and n_frames:
-            part = _padded_frames(points[mine].astype(np.float64), frame[mine], n_frames, len(self._last_points[k]))
-            before = np.concatenate([_pad_rows(self._last_points[k], part.shape[1])[None], part[:-1]])  # (T, m, 3)
-            step = _matched_steps(step, before, part, self.match_radius[k])
-            self._last_points[k] = part[-1][np.isfinite(part[-1, :, 0])]
+            # The last frame seen, then the batch's frames: (T + 1, m, 3).
+            last = self._last_points[k]
+            seq = _padded_frames(np.concatenate([last, points[mine]]).astype(np.float64),
+                                 np.concatenate([np.zeros(len(last), np.int64), frame[mine] + 1]), n_frames + 1)
+            step = _matched_steps(step, seq[:-1], seq[1:], self.match_radius[k])
+            self._last_points[k] = seq[-1][np.isfinite(seq[-1, :, 0])]
         out = self._offset[k] + np.cumsum(step, axis=0)
         if n_frames:
             self._last[k], self._offset[k] = found[-1], out[-1]
