@@ -113,7 +113,8 @@ def _label_config(args: argparse.Namespace):
     if args.no_follow:
         tracklets = dataclasses.replace(tracklets, follow_body=False, follow_hands=False)
     return dataclasses.replace(config, use_tracklets=not args.single_frame, use_features=not args.no_features,
-                               batch_frames=args.batch_frames, tracklets=tracklets)
+                               batch_frames=args.batch_frames, tracklets=tracklets,
+                               rigid=None if args.no_rigid else config.rigid)
 
 
 def _label(args: argparse.Namespace) -> int:
@@ -266,6 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
     lab.add_argument("--single-frame", action="store_true", help="no tracklets: every point labeled alone")
     lab.add_argument("--no-features", action="store_true", help="tracklets from positions only (lambda = 0)")
+    lab.add_argument("--no-rigid", action="store_true",
+                     help="no rigid check (labels against the take's rigid marker distances)")
     lab.add_argument("--q", type=float, help="order of the L-q pooling over a tracklet (default 0: voting)")
     lab.add_argument("--no-follow", action="store_true",
                      help="track in world positions, not in frames that follow the body and each hand")

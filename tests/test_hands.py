@@ -90,7 +90,7 @@ def _turning_hand(rng, B, step_deg=2.0):
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_steady_rotations_match_the_naive_medoid(rng, dtype):
-    for window, max_deg in ((1, 10.0), (4, 40.0), (9, 0.0)):
+    for window, max_deg in ((1, 10.0), (4, 40.0), (9, 0.0), (25, 30.0)):
         R = np.stack([axis_angle_to_matrix(rng.normal(size=3)) for _ in range(40)]).astype(dtype)
         R[10:20] = _turning_hand(rng, 10).astype(dtype)
         valid = rng.random(40) > 0.2

@@ -693,3 +693,45 @@ def test_body_points_are_tracked_in_a_frame_that_follows_the_body():
         cfg = LabelConfig(batch_frames=5, tracklets=TrackletConfig(follow_body=follow))
         out = labels_from_confidences(raw, conf, feats, names, cfg, parts)
         np.testing.assert_array_equal(out.point_labels, expected)
+
+
+def test_the_rigid_check_runs_on_the_pooled_labels(rng):
+    from romo.labeling.pipeline import labels_from_confidences
+    from romo.labeling.rigid import RigidCheck, check_labels
+
+    # A still body with ghosts, labeled by noisy confidences that lean to the truth; in
+    # its first 15 frames one marker's point is 0.5 m off its place, where it forms a
+    # tracklet of its own that keeps the marker's label. With the check on, the labels
+    # are those pooled labels after check_labels, which drops those 15.
+    take = still_take(frames=60)
+    names = default_template().layout.names
+    N = len(names)
+    truth = np.where(take.labels >= 0, take.labels, N)
+    conf = rng.random((len(truth), N + 1)).astype(np.float32) ** 4
+    conf[np.arange(len(truth)), truth] += 0.6
+    conf /= conf.sum(1, keepdims=True)
+    frame = np.repeat(np.arange(len(take.offsets) - 1), np.diff(take.offsets))
+    moved = (take.labels == names.index("LFHD")) & (frame < 15)
+    points = take.points.copy()
+    points[moved] += np.float32([0.5, 0.0, 0.0])
+    raw = RawTake(points, take.offsets, take.rate)
+    feats = np.zeros((len(truth), 1), np.float32)
+    check = RigidCheck()
+    off = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=None))
+    on = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=check))
+    want = check_labels(raw.points, raw.offsets, off.point_labels, N, check)
+    np.testing.assert_array_equal(on.point_labels, want)
+    assert (off.point_labels[moved] == names.index("LFHD")).all() and (on.point_labels[moved] == -1).all()
+    np.testing.assert_array_equal(on.point_labels[~moved], off.point_labels[~moved])
+    # The markers follow the checked labels.
+    real = want >= 0
+    np.testing.assert_array_equal(on.markers[frame[real], want[real]], raw.points[real])
+    assert np.isfinite(on.markers[..., 0]).sum() == real.sum()
+    # Single frame (no tracklets): no check, it needs the take.
+    single = LabelConfig(use_features=False, use_tracklets=False)
+    np.testing.assert_array_equal(labels_from_confidences(raw, conf, feats, names, single).point_labels,
+                                  labels_from_confidences(raw, conf, feats, names,
+                                                          LabelConfig(use_features=False, use_tracklets=False,
+                                                                      rigid=None)).point_labels)
+    with pytest.raises(ValueError, match="rigid"):
+        LabelConfig(rigid=0.02)

@@ -155,6 +155,38 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
     if window <= 0 or len(idx) < 2:
         return out
     Rv = R[idx].astype(np.float64)
+    n, W = len(idx), window
+    # A valid frame's window is a run [first, last] of the valid frames in time order, at
+    # most W places from it on either side; two frames of one window are at most 2W places
+    # apart. So every angle needed lies in a band of the pairwise matrix, (n, 4W + 1):
+    # band[i, d] = angle(frame i, frame i + d - 2W), and a window's costs are differences
+    # of prefix sums over that band (O(n W), where comparing every pair of each window
+    # took O(n W^2): 0.2 s of the 1.2 s stage on 600 frames at 120 Hz).
+    first = np.searchsorted(idx, idx - W, "left")
+    last = np.searchsorted(idx, idx + W, "right") - 1
+    other = np.arange(n)[:, None] + np.arange(-2 * W, 2 * W + 1)[None]
+    inside = (other >= 0) & (other < n)
+    flat = Rv.reshape(n, 9)
+    cos = (np.einsum("nk,nmk->nm", flat, flat[np.clip(other, 0, n - 1)]) - 1) / 2  # trace(A^T B) = <A, B>
+    band = np.where(inside, np.arccos(np.clip(cos, -1, 1)), 0.0)
+    # The diagonal is zero by definition: computed, it is not, for matrices orthonormal to float32 only.
+    band[:, 2 * W] = 0.0
+    prefix = np.concatenate([np.zeros((n, 1)), np.cumsum(band, 1)], 1)  # prefix[i, e] = sum of band[i, :e]
+    # Candidate medoids of frame c: frames j = c + a, a in [-W, W], inside c's window.
+    cand = np.arange(n)[:, None] + np.arange(-W, W + 1)[None]  # (n, 2W + 1)
+    ok = (cand >= first[:, None]) & (cand <= last[:, None])
+    j = np.clip(cand, 0, n - 1)
+    cost = (prefix[j, np.clip(last[:, None] - j + 2 * W + 1, 0, 4 * W + 1)]
+            - prefix[j, np.clip(first[:, None] - j + 2 * W, 0, 4 * W + 1)])
+    cost = np.where(ok, cost, np.inf)
+    # The frame itself wins a tie (two rotations alone in a window tie, whatever they are).
+    best = np.where(cost[:, W] <= cost.min(1) + 1e-6, W, cost.argmin(1))
+    medoid = Rv[np.clip(np.arange(n) + best - W, 0, n - 1)]
+    off = np.degrees(np.arccos(np.clip((np.einsum("nij,nij->n", Rv, medoid) - 1) / 2, -1, 1)))
+    replace = off > max_deg
+    out[idx[replace]] = medoid[replace].astype(out.dtype)
+    return out
+    Rv = R[idx].astype(np.float64)
     n, w = len(idx), 2 * window + 1
     # Each valid frame's window among the valid frames, (n, w): those within `window`
     # frames of it in time are at most `window` places away in that order.

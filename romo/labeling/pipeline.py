@@ -13,8 +13,10 @@
    of the fingers the hand net found (sides.py);
 6. tracklets from positions and features (C++; the body's and each hand's points in
    a frame that follows that part, tracklets.PartMotion), carried from batch to batch, L-q
-   pooled labels with per-frame conflicts resolved (C++) at the end of the take,
-   labeled markers out (label_batches: bounded memory on long takes).
+   pooled labels with per-frame conflicts resolved (C++) at the end of the take;
+7. the rigid check (rigid.py): labels that break the take's rigid marker distances are
+   dropped, and free points that fit a missing label take it; labeled markers out
+   (label_batches: bounded memory on long takes).
 
 A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
 Step 5 is part of the labeling stage (label_batches), so it works on any confidences.
@@ -29,6 +31,7 @@ from romo import kernels
 from romo.kernels import centre_frames, repack
 from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
                                  to_hand_frame)
+from romo.labeling.rigid import RigidCheck, check_labels
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
 from romo.labeling.tracklets import PartMotion, ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
@@ -74,6 +77,10 @@ class LabelConfig:
         at 0, 96.57 / 89.30 at 0.3, 97.00 / 89.61 at 0.6, 97.10 / 89.72 at 0.8 and
         96.99 / 89.66 at 1; with the finished hand_wl1: 96.27 / 89.46 at 0, 96.97 / 90.30
         at 0.6, 97.07 / 90.39 at 0.8, 97.08 / 90.40 at 1.
+    rigid: the take-level check of the labels against the marker pairs that keep their
+        distance (romo.labeling.rigid); None: off. It needs the whole take, so it runs
+        with tracklets only (use_tracklets). On 16 training-split takes body / hand F1
+        98.50 / 93.09 without it, 98.92 / 93.90 with it (docs/labeling.md).
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
@@ -97,6 +104,7 @@ class LabelConfig:
     use_features: bool = True
     sinkhorn_iters: int = 20
     tracklets: TrackletConfig = field(default_factory=TrackletConfig)
+    rigid: RigidCheck | None = field(default_factory=RigidCheck)
 
     def __post_init__(self):
         checks = {
@@ -118,6 +126,8 @@ class LabelConfig:
         for name, (value, expected, ok) in checks.items():
             if not ok:
                 raise ValueError(f"LabelConfig.{name}: expected {expected}, got {value!r}")
+        if self.rigid is not None and not isinstance(self.rigid, RigidCheck):
+            raise ValueError(f"LabelConfig.rigid: expected a RigidCheck or None, got {self.rigid!r}")
 
     def network_stages(self) -> tuple:
         """The values of every field but those only the labeling stage reads
@@ -127,7 +137,7 @@ class LabelConfig:
         return tuple(getattr(self, f.name) for f in fields(self) if f.name not in LABEL_STAGE_FIELDS)
 
 
-LABEL_STAGE_FIELDS = frozenset({"use_tracklets", "use_features", "resolve_sides", "dustbin_weight", "tracklets"})
+LABEL_STAGE_FIELDS = frozenset({"use_tracklets", "use_features", "resolve_sides", "dustbin_weight", "tracklets", "rigid"})
 
 
 def _sinkhorn_rows(scores, dustbin: float, iters: int, counts: np.ndarray) -> np.ndarray:
@@ -542,7 +552,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     dustbin column is weighted by config.dustbin_weight for the label decisions below.
 
     Tracklets carry across batches (TrackletStream) and their L-q sums add up
-    (ScorePool); the labels are resolved once the take is over. Between batches only
+    (ScorePool); the labels are resolved once the take is over, then go through the
+    rigid check (config.rigid, romo.labeling.rigid.check_labels). Between batches only
     the tracklet ids (P,), each point's TOP_K most confident labels with their
     confidences and its dustbin confidence are kept, with the sums of the open
     tracklets and the candidate labels of the closed ones (ScorePool). A point's
@@ -608,6 +619,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
         raise ValueError(f"batches ended at frame {done} of {T}")
     if stream is not None:
         labels = pool.labels(ids, off)
+        if config.rigid is not None:
+            labels = check_labels(raw.points, off, labels, N, config.rigid)
     markers = np.full((T, N, 3), np.nan, np.float32)
     frame = np.repeat(np.arange(T), np.diff(off))
     real = labels >= 0

@@ -1,0 +1,222 @@
+"""Take-level check of the labels against the marker pairs that keep their distance.
+
+Markers on one segment (the four waist markers, a head band, the wrist and hand-back
+markers of a hand) stay at nearly the same distance from each other for the whole take,
+whatever the actor does. Once every point has its label, those distances are known from
+the labels themselves (medians over the take, so that a few wrong labels do not move
+them), and each labeled point can be tested against them in its own frame:
+
+1. pairs (rigid_pairs): for each label, the `partners` labels whose distance to it
+   varies least over the take (median absolute deviation under max_spread, median
+   distance under max_distance, seen together in min_frames sampled frames);
+2. reject (check_labels): a point whose median residual | |p - p_j| - d_j | over its
+   partners j seen in its frame exceeds `reject` loses its label (a ghost near the body
+   taking an occluded marker's label, two neighbours swapped);
+3. fill: a label missing from a frame goes to an unlabeled point of that frame whose
+   median residual over at least three seen partners is under `accept` and clearly
+   the best (the next free point's at least `margin` times larger), each point to at
+   most one label (the one it fits best).
+
+Distances only: nothing here depends on the frame rate, the global orientation or the
+networks. Units: metres.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+MIN_REJECT_PARTNERS = 2  # partners seen in the frame before a label can be rejected
+MIN_FILL_PARTNERS = 3  # partners seen in the frame before a missing label can be filled
+POINT_CHUNK = 1 << 18  # points (or candidate pairs) per block of residuals: bounded memory on long takes
+
+
+@dataclass(frozen=True)
+class RigidCheck:
+    """partners: labels kept per label (those whose distance to it varies least).
+    max_spread: metres, the most a pair's distance may deviate over the take (median
+        absolute deviation) to count as rigid.
+    max_distance: metres, pairs farther apart (median) are not used.
+    reject, accept: metres, median residuals over the partners: above reject a point
+        loses its label (inf: never); under accept a free point takes a missing label
+        (0: never).
+    margin: a free point takes a missing label only when the next best free point's
+        residual is at least margin times its own.
+    min_frames: sampled frames a pair must be seen together in.
+    sample_frames: at most this many frames, evenly spaced, give the pairs' statistics.
+
+    Defaults chosen on 16 training-split takes (docs/labeling.md)."""
+
+    partners: int = 8
+    max_spread: float = 0.01
+    max_distance: float = 0.35
+    reject: float = 0.02
+    accept: float = 0.008
+    margin: float = 2.0
+    min_frames: int = 30
+    sample_frames: int = 300
+
+    def __post_init__(self):
+        checks = {
+            "partners": (self.partners, "an int >= 1", isinstance(self.partners, (int, np.integer)) and self.partners >= 1),
+            "max_spread": (self.max_spread, "> 0 metres", 0 < self.max_spread < np.inf),
+            "max_distance": (self.max_distance, "> 0 metres", 0 < self.max_distance < np.inf),
+            "reject": (self.reject, "> 0 metres", 0 < self.reject <= np.inf),
+            "accept": (self.accept, ">= 0 metres", 0 <= self.accept < np.inf),
+            "margin": (self.margin, ">= 1", 1 <= self.margin < np.inf),
+            "min_frames": (self.min_frames, "an int >= 1", isinstance(self.min_frames, (int, np.integer))
+                           and self.min_frames >= 1),
+            "sample_frames": (self.sample_frames, "an int >= 1", isinstance(self.sample_frames, (int, np.integer))
+                              and self.sample_frames >= 1),
+        }
+        for name, (value, expected, ok) in checks.items():
+            if not ok:
+                raise ValueError(f"RigidCheck.{name}: expected {expected}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class RigidPairs:
+    """partners (N, K) int64 label ids; rest (N, K) float32 their median distance to the
+    label, metres; valid (N, K) bool, False for slots without a rigid partner."""
+
+    partners: np.ndarray
+    rest: np.ndarray
+    valid: np.ndarray
+
+
+def labeled_markers(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_labels: int) -> np.ndarray:
+    """(T, n_labels, 3) float32 positions of the labeled points, NaN where a label is not
+    seen. points (P, 3), offsets (T + 1,), labels (P,) in [-1, n_labels), at most one
+    point per label and frame."""
+    T = len(offsets) - 1
+    frame = np.repeat(np.arange(T), np.diff(offsets))
+    markers = np.full((T, n_labels, 3), np.nan, np.float32)
+    real = labels >= 0
+    markers[frame[real], labels[real]] = points[real]
+    return markers
+
+
+def nan_median(a: np.ndarray, axis: int) -> np.ndarray:
+    """The median along `axis` of the finite entries of a (NaN where none is): one sort,
+    NaN last, then the middle of each row's finite run (np.nanmedian loops over the rows
+    in Python: 0.19 s against 0.044 s on the (600, 73, 73) distances of a take)."""
+    s = np.sort(np.moveaxis(a, axis, -1), -1)
+    n = np.isfinite(s).sum(-1, keepdims=True)
+    # The middle pair of the n finite entries (the same entry twice when n is odd).
+    lo = np.take_along_axis(s, np.maximum(n - 1, 0) // 2, -1)
+    hi = np.take_along_axis(s, np.minimum(n // 2, s.shape[-1] - 1), -1)
+    out = ((lo + hi) / 2)[..., 0]
+    return np.where(n[..., 0] > 0, out, np.nan)
+
+
+def rigid_pairs(markers: np.ndarray, check: RigidCheck) -> RigidPairs:
+    """Each label's most rigid partners from the labeled markers (T, N, 3) (NaN: not
+    seen), over at most check.sample_frames evenly spaced frames."""
+    T, N, _ = markers.shape
+    step = max(1, -(-T // check.sample_frames))
+    sample = markers[::step]
+    diff = sample[:, :, None] - sample[:, None]
+    dist = np.sqrt(np.einsum("sijc,sijc->sij", diff, diff))  # (S, N, N), NaN where either is missing
+    count = np.isfinite(dist).sum(0)
+    rest = nan_median(dist, 0)
+    spread = nan_median(np.abs(dist - rest), 0)
+    rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
+             & ~np.eye(N, dtype=bool))
+    K = min(check.partners, max(N - 1, 1))
+    partners = np.argsort(np.where(rigid, spread, np.inf), 1, kind="stable")[:, :K]
+    return RigidPairs(partners.astype(np.int64), np.take_along_axis(rest, partners, 1).astype(np.float32),
+                      np.take_along_axis(rigid, partners, 1))
+
+
+def _median_residuals(x: np.ndarray, frames: np.ndarray, labels: np.ndarray, markers: np.ndarray,
+                      pairs: RigidPairs) -> tuple[np.ndarray, np.ndarray]:
+    """For points x (M, 3) in frames (M,) tried as labels (M,): the median over the label's
+    partners seen in that frame of | |x - p_j| - rest_j | (metres, NaN when none is seen)
+    and how many were seen (M,)."""
+    partner = pairs.partners[labels]  # (M, K)
+    at = markers[frames[:, None], partner]  # (M, K, 3)
+    seen = pairs.valid[labels] & np.isfinite(at[..., 0])
+    residual = np.abs(np.linalg.norm(x[:, None].astype(np.float64) - at, axis=-1) - pairs.rest[labels])
+    return nan_median(np.where(seen, residual, np.nan), 1), seen.sum(1)
+
+
+def _rejected(points, frame, labels, markers, pairs, check) -> np.ndarray:
+    """(P,) bool: labeled points whose median residual exceeds check.reject."""
+    out = np.zeros(len(labels), bool)
+    real = np.nonzero(labels >= 0)[0]
+    for start in range(0, len(real), POINT_CHUNK):
+        idx = real[start:start + POINT_CHUNK]
+        median, seen = _median_residuals(points[idx], frame[idx], labels[idx], markers, pairs)
+        out[idx] = (seen >= MIN_REJECT_PARTNERS) & (median > check.reject)
+    return out
+
+
+def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.ndarray, np.ndarray]:
+    """(point ids, label ids) of the free points that take a missing label (see the module)."""
+    free = np.nonzero(labels < 0)[0]
+    seen_partners = (pairs.valid[None] & np.isfinite(markers[:, pairs.partners, 0])).sum(2)  # (T, N)
+    missing_t, missing_l = np.nonzero(np.isnan(markers[..., 0]) & (seen_partners >= MIN_FILL_PARTNERS))
+    if not len(free) or not len(missing_t):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # Every (free point, missing label) pair of the same frame.
+    T = len(offsets) - 1
+    first = np.searchsorted(missing_t, np.arange(T + 1))  # missing labels of frame t: first[t]..first[t+1]
+    per_point = (first[1:] - first[:-1])[frame[free]]
+    cand_point = np.repeat(free, per_point)
+    start = np.repeat(first[frame[free]], per_point)
+    within = np.arange(len(cand_point)) - np.repeat(np.cumsum(per_point) - per_point, per_point)
+    cand_slot = start + within  # index into missing_t / missing_l
+    cand_label = missing_l[cand_slot]
+    if not len(cand_point):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    score = np.empty(len(cand_point))
+    for s in range(0, len(cand_point), POINT_CHUNK):
+        sl = slice(s, s + POINT_CHUNK)
+        score[sl] = _median_residuals(points[cand_point[sl]], frame[cand_point[sl]], cand_label[sl], markers, pairs)[0]
+    # Per missing label: its best free point, which must beat the next one by the margin.
+    order = np.lexsort((score, cand_slot))
+    slot_sorted, score_sorted = cand_slot[order], score[order]
+    head = np.r_[True, slot_sorted[1:] != slot_sorted[:-1]]
+    best = np.nonzero(head)[0]
+    has_second = np.r_[best[1:], len(order)] - best > 1
+    second = np.where(has_second, score_sorted[np.minimum(best + 1, len(order) - 1)], np.inf)
+    ok = (score_sorted[best] < check.accept) & (second >= check.margin * score_sorted[best])
+    chosen = order[best[ok]]
+    if not len(chosen):
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # A point claimed by two labels goes to the one it fits best.
+    chosen = chosen[np.lexsort((score[chosen], cand_point[chosen]))]
+    keep = np.r_[True, cand_point[chosen][1:] != cand_point[chosen][:-1]]
+    chosen = chosen[keep]
+    return cand_point[chosen], cand_label[chosen]
+
+
+def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_labels: int,
+                 check: RigidCheck = RigidCheck()) -> np.ndarray:
+    """The labels (P,) int32 after the rigid check (module docstring): rejected points
+    become -1, free points that fit a missing label take it. points (P, 3) metres,
+    offsets (T + 1,), labels (P,) in [-1, n_labels) with at most one point per label and
+    frame (as label_batches resolves them). Inputs are not modified."""
+    points = np.asarray(points, np.float32)
+    labels = np.asarray(labels)
+    offsets = np.asarray(offsets, np.int64)
+    if points.ndim != 2 or points.shape[1] != 3 or labels.shape != (len(points),):
+        raise ValueError(f"check_labels: expected points (P, 3) and labels (P,), got {points.shape} and {labels.shape}")
+    if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != len(points) or (np.diff(offsets) < 0).any():
+        raise ValueError("check_labels: offsets must rise from 0 to the number of points")
+    if len(labels) and (labels.min() < -1 or labels.max() >= n_labels):
+        raise ValueError(f"check_labels: labels must lie in [-1, {n_labels}), got {labels.min()}..{labels.max()}")
+    out = labels.astype(np.int32, copy=True)
+    if not len(points) or n_labels < 2:
+        return out
+    frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    markers = labeled_markers(points, offsets, out, n_labels)
+    pairs = rigid_pairs(markers, check)
+    if not pairs.valid.any():
+        return out
+    drop = _rejected(points, frame, out, markers, pairs, check)
+    markers[frame[drop], out[drop]] = np.nan
+    out[drop] = -1
+    point, label = _fills(points, offsets, frame, out, markers, pairs, check)
+    out[point] = label
+    return out

@@ -1,0 +1,241 @@
+"""The rigid check (romo.labeling.rigid) against frame-by-frame references, plus its
+behaviour on a rigid synthetic take: ghosts and swaps rejected, missed markers filled."""
+import warnings
+
+import numpy as np
+import pytest
+
+from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers, nan_median, rigid_pairs
+
+
+def _nanmedian(a, axis):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmedian(a, axis)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_nan_median_matches_numpy(rng, dtype, axis):
+    a = rng.normal(size=(7, 6, 5)).astype(dtype)
+    a[rng.random(a.shape) < 0.4] = np.nan
+    a[:, 0, 0] = np.nan  # rows with no finite entry at all
+    a[0, :, 1] = np.nan
+    got, want = nan_median(a, axis), _nanmedian(a, axis)
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+    np.testing.assert_allclose(got, want, rtol=1e-6 if dtype == np.float32 else 1e-12)
+
+
+def rigid_pairs_naive(markers, check):
+    """Label by label and pair by pair, with np.nanmedian."""
+    T, N, _ = markers.shape
+    step = max(1, -(-T // check.sample_frames))
+    sample = markers[::step].astype(np.float64)
+    rows = []
+    for i in range(N):
+        cands = []
+        for j in range(N):
+            if j == i:
+                continue
+            d = np.linalg.norm(sample[:, i] - sample[:, j], axis=1)
+            d = d[np.isfinite(d)]
+            if len(d) < check.min_frames:
+                continue
+            rest = np.median(d)
+            spread = np.median(np.abs(d - rest))
+            if rest < check.max_distance and spread < check.max_spread:
+                cands.append((spread, j, rest))
+        rows.append(sorted(cands)[: check.partners])
+    return rows
+
+
+def _rigid_take(rng, T=120, segments=4, per_segment=4, spread=0.06, jitter=0.001):
+    """Markers on `segments` rigid bodies moving and turning at random (T, N, 3), metres,
+    each body's markers within `spread` of its centre, segments 0.5 m apart."""
+    N = segments * per_segment
+    local = rng.uniform(-spread, spread, size=(segments, per_segment, 3))
+    out = np.empty((T, N, 3))
+    for s in range(segments):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        for t in range(T):
+            a = 0.02 * t
+            K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            R = np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+            centre = np.array([0.5 * s, 0.0, 1.0]) + 0.005 * t * np.array([1.0, 0.5, 0.0])
+            out[t, s * per_segment:(s + 1) * per_segment] = local[s] @ R.T + centre
+    return (out + rng.normal(scale=jitter, size=out.shape)).astype(np.float32)
+
+
+def _cloud(markers, rng, ghosts_per_frame=2, drop=0.1):
+    """Shuffled per-frame clouds of the visible markers plus far ghosts: points (P, 3),
+    offsets (T + 1,), true labels (P,)."""
+    T, N, _ = markers.shape
+    pts, lab, off = [], [], [0]
+    for t in range(T):
+        keep = np.nonzero(rng.random(N) > drop)[0]
+        g = rng.uniform([-1, -1, 0], [3, 1, 2], size=(ghosts_per_frame, 3))
+        p = np.concatenate([markers[t, keep], g])
+        l = np.concatenate([keep, np.full(ghosts_per_frame, -1)])
+        order = rng.permutation(len(p))
+        pts.append(p[order])
+        lab.append(l[order])
+        off.append(off[-1] + len(p))
+    return np.concatenate(pts).astype(np.float32), np.asarray(off, np.int64), np.concatenate(lab).astype(np.int32)
+
+
+def test_rigid_pairs_match_the_naive_loops(rng):
+    markers = _rigid_take(rng, T=90)
+    markers[rng.random(markers.shape[:2]) < 0.2] = np.nan
+    # Two markers that wander on their segment: never rigid with anything.
+    markers[:, 3] += np.sin(np.arange(90) / 5.0)[:, None] * 0.05
+    markers[:, 9] += rng.normal(scale=0.03, size=(90, 3))
+    for check in (RigidCheck(partners=3, min_frames=20), RigidCheck(partners=8, max_spread=0.003, min_frames=20),
+                  RigidCheck(partners=2, sample_frames=40, min_frames=10, max_distance=0.1)):
+        pairs = rigid_pairs(markers, check)
+        want = rigid_pairs_naive(markers, check)
+        for i, row in enumerate(want):
+            k = len(row)
+            assert pairs.valid[i].sum() == k and pairs.valid[i, :k].all()
+            np.testing.assert_array_equal(pairs.partners[i, :k], [j for _, j, _ in row])
+            np.testing.assert_allclose(pairs.rest[i, :k], [r for _, _, r in row], rtol=1e-5)
+    pairs = rigid_pairs(markers, RigidCheck(partners=3, min_frames=20))
+    assert not pairs.valid[3].any() and not pairs.valid[9].any()
+
+
+def check_labels_naive(points, offsets, labels, n_labels, check):
+    """Point by point, then frame by frame and label by label (the module's rules)."""
+    markers = labeled_markers(points, offsets, labels, n_labels)
+    pairs = rigid_pairs(markers, check)
+    out = labels.copy()
+
+    def residual(x, t, i, M):
+        r = [abs(np.linalg.norm(x.astype(np.float64) - M[t, j]) - rest)
+             for j, rest, ok in zip(pairs.partners[i], pairs.rest[i], pairs.valid[i]) if ok and np.isfinite(M[t, j, 0])]
+        return (np.median(r) if r else np.nan), len(r)
+
+    T = len(offsets) - 1
+    for t in range(T):
+        for p in range(offsets[t], offsets[t + 1]):
+            if labels[p] >= 0:
+                r, n = residual(points[p], t, labels[p], markers)
+                if n >= 2 and r > check.reject:
+                    out[p] = -1
+    markers = labeled_markers(points, offsets, out, n_labels)
+    fills = {}
+    for t in range(T):
+        free = [p for p in range(offsets[t], offsets[t + 1]) if out[p] < 0]
+        claims = []
+        for i in range(n_labels):
+            if np.isfinite(markers[t, i, 0]) or not free:
+                continue
+            scored = [(residual(points[p], t, i, markers), p) for p in free]
+            if scored[0][0][1] < 3:
+                continue
+            scores = sorted((s[0], p) for s, p in scored)
+            best, second = scores[0][0], scores[1][0] if len(scores) > 1 else np.inf
+            if best < check.accept and second >= check.margin * best:
+                claims.append((scores[0][1], best, i))
+        for p, s, i in sorted(claims, key=lambda c: (c[0], c[1])):
+            fills.setdefault(p, i)
+    for p, i in fills.items():
+        out[p] = i
+    return out
+
+
+def test_check_labels_matches_the_naive_loops(rng):
+    markers = _rigid_take(rng, T=80, jitter=0.002)
+    points, offsets, truth = _cloud(markers, rng, ghosts_per_frame=3)
+    # Labels with errors of every kind: ghosts labeled, markers missed, neighbours swapped.
+    pred = truth.copy()
+    for t in rng.choice(80, 30, replace=False):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        real, ghost = idx[truth[idx] >= 0], idx[truth[idx] < 0]
+        kind = rng.integers(3)
+        if kind == 0:
+            pred[ghost[0]], pred[real[0]] = pred[real[0]], -1
+        elif kind == 1:
+            pred[real[:2]] = -1
+        else:
+            pred[real[0]], pred[real[1]] = pred[real[1]], pred[real[0]]
+    for check in (RigidCheck(min_frames=20), RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20),
+                  RigidCheck(margin=1.0, accept=0.05, min_frames=20)):
+        got = check_labels(points, offsets, pred, 16, check)
+        want = check_labels_naive(points, offsets, pred, 16, check)
+        np.testing.assert_array_equal(got, want)
+        # Both rules are exercised: some labels dropped, some filled.
+        assert ((got == -1) & (pred >= 0)).any() and ((got >= 0) & (pred == -1)).any()
+
+
+def test_check_labels_mends_ghosts_misses_and_swaps(rng):
+    markers = _rigid_take(rng, T=150)
+    points, offsets, truth = _cloud(markers, rng, drop=0.05)
+    pred = truth.copy()
+    ghost_taken, missed, swapped = [], [], []
+    for t in range(0, 150, 5):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        ghost = idx[truth[idx] < 0]
+        # Points whose whole segment is in the frame (the check needs partners to see).
+        seen = np.bincount(truth[idx][truth[idx] >= 0] // 4, minlength=4)
+        real = [p for p in idx if truth[p] >= 0 and seen[truth[p] // 4] == 4]
+        if t % 15 == 0:  # a far ghost takes a marker's label, the marker is called a ghost
+            pred[ghost[0]], pred[real[0]] = pred[real[0]], -1
+            ghost_taken.append(ghost[0])
+            missed.append(real[0])
+        elif t % 15 == 5:  # a marker is missed
+            pred[real[1]] = -1
+            missed.append(real[1])
+        else:  # two markers of different segments swap their labels
+            a = real[0]
+            b = next(p for p in real if truth[p] // 4 != truth[a] // 4)
+            pred[a], pred[b] = pred[b], pred[a]
+            swapped += [a, b]
+    before = pred.copy()
+    out = check_labels(points, offsets, pred, 16, RigidCheck())
+    np.testing.assert_array_equal(pred, before)  # the input stays as it was
+    assert (out[ghost_taken] == -1).all()
+    np.testing.assert_array_equal(out[missed], truth[missed])
+    np.testing.assert_array_equal(out[swapped], truth[swapped])
+    np.testing.assert_array_equal(out, truth)
+    # Right labels stay right: nothing to mend, nothing changes.
+    np.testing.assert_array_equal(check_labels(points, offsets, truth, 16), truth)
+    # Off where no pair is rigid (every marker wanders), and on empty or tiny takes.
+    loose = markers + rng.normal(scale=0.05, size=markers.shape).astype(np.float32)
+    lp, lo, lt = _cloud(loose, rng)
+    wrong = lt.copy()
+    wrong[lt >= 0] = (lt[lt >= 0] + 1) % 16
+    np.testing.assert_array_equal(check_labels(lp, lo, wrong, 16), wrong)
+    assert check_labels(np.zeros((0, 3), np.float32), np.zeros(1, np.int64), np.zeros(0, np.int32), 16).shape == (0,)
+    np.testing.assert_array_equal(check_labels(points[:10], np.array([0, 10]), truth[:10], 16), truth[:10])
+
+
+def test_check_labels_does_not_depend_on_point_order(rng):
+    markers = _rigid_take(rng, T=100)
+    points, offsets, truth = _cloud(markers, rng)
+    pred = truth.copy()
+    pred[rng.random(len(pred)) < 0.05] = -1
+    out = check_labels(points, offsets, pred, 16)
+    order = np.concatenate([offsets[t] + rng.permutation(offsets[t + 1] - offsets[t]) for t in range(100)])
+    np.testing.assert_array_equal(check_labels(points[order], offsets, pred[order], 16), out[order])
+
+
+def test_check_labels_rejects_bad_input(rng):
+    pts = np.zeros((4, 3), np.float32)
+    off = np.array([0, 2, 4])
+    lab = np.array([0, 1, 0, 1])
+    with pytest.raises(ValueError, match="points"):
+        check_labels(pts[:, :2], off, lab, 2)
+    with pytest.raises(ValueError, match="labels"):
+        check_labels(pts, off, lab[:3], 2)
+    with pytest.raises(ValueError, match="offsets"):
+        check_labels(pts, np.array([0, 3]), lab, 2)
+    with pytest.raises(ValueError, match="offsets"):
+        check_labels(pts, np.array([0, 3, 2, 4]), lab, 2)
+    with pytest.raises(ValueError, match="labels must lie"):
+        check_labels(pts, off, np.array([0, 1, 2, -1]), 2)
+    with pytest.raises(ValueError, match="labels must lie"):
+        check_labels(pts, off, np.array([0, 1, -2, -1]), 2)
+    for bad in (dict(partners=0), dict(max_spread=0.0), dict(max_distance=-1.0), dict(reject=0.0), dict(accept=-0.1),
+                dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5)):
+        with pytest.raises(ValueError, match="RigidCheck"):
+            RigidCheck(**bad)
