@@ -104,7 +104,13 @@ def test_rigid_pairs_match_the_naive_loops(rng):
 
 
 def check_labels_naive(points, offsets, labels, n_labels, check):
-    """Point by point, then frame by frame and label by label (the module's rules)."""
+    """Point by point, then frame by frame and label by label (the module's rules), pass by pass."""
+    for _ in range(check.passes):
+        labels = _one_pass_naive(points, offsets, labels, n_labels, check)
+    return labels
+
+
+def _one_pass_naive(points, offsets, labels, n_labels, check):
     markers = labeled_markers(points, offsets, labels, n_labels)
     pairs = rigid_pairs(markers, check)
     out = labels.copy()
@@ -115,6 +121,31 @@ def check_labels_naive(points, offsets, labels, n_labels, check):
         return (np.median(r) if r else np.nan), len(r)
 
     T = len(offsets) - 1
+    if check.swap_above < np.inf:
+        swaps = []
+        for t in range(T):
+            doubtful = []
+            for p in range(offsets[t], offsets[t + 1]):
+                if labels[p] >= 0:
+                    r, n = residual(points[p], t, labels[p], markers)
+                    if n >= 2 and r > check.swap_above:
+                        doubtful.append((p, r))
+            for i, (a, r_a) in enumerate(doubtful):
+                for b, r_b in doubtful[i + 1:]:
+                    if np.sum((points[a] - points[b]) ** 2) >= check.max_distance ** 2:
+                        continue
+                    exchanged = markers.copy()
+                    exchanged[t, labels[a]], exchanged[t, labels[b]] = points[b], points[a]
+                    after = residual(points[b], t, labels[a], exchanged)[0] + residual(points[a], t, labels[b], exchanged)[0]
+                    if np.isfinite(after) and after < check.swap_gain * (r_a + r_b):
+                        swaps.append((-(r_a + r_b - after), len(swaps), a, b))
+        used = set()
+        for _, _, a, b in sorted(swaps):
+            if a not in used and b not in used:
+                used |= {a, b}
+                out[a], out[b] = labels[b], labels[a]
+        labels = out.copy()
+        markers = labeled_markers(points, offsets, labels, n_labels)
     for t in range(T):
         for p in range(offsets[t], offsets[t + 1]):
             if labels[p] >= 0:
@@ -158,13 +189,15 @@ def test_check_labels_matches_the_naive_loops(rng):
             pred[real[:2]] = -1
         else:
             pred[real[0]], pred[real[1]] = pred[real[1]], pred[real[0]]
-    for check in (RigidCheck(min_frames=20), RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20),
-                  RigidCheck(margin=1.0, accept=0.05, min_frames=20)):
+    for check in (RigidCheck(min_frames=20), RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20, passes=1),
+                  RigidCheck(margin=1.0, accept=0.05, min_frames=20, sample_frames=40, passes=2, swap_above=np.inf),
+                  RigidCheck(min_frames=20, swap_above=0.0, swap_gain=0.9, passes=1)):
         got = check_labels(points, offsets, pred, 16, check)
         want = check_labels_naive(points, offsets, pred, 16, check)
         np.testing.assert_array_equal(got, want)
-        # Both rules are exercised: some labels dropped, some filled.
+        # The rules are exercised: some labels dropped, some filled, some exchanged.
         assert ((got == -1) & (pred >= 0)).any() and ((got >= 0) & (pred == -1)).any()
+        assert ((got >= 0) & (pred >= 0) & (got != pred)).any() or check.swap_above == np.inf
 
 
 def test_check_labels_mends_ghosts_misses_and_swaps(rng):
@@ -236,6 +269,7 @@ def test_check_labels_rejects_bad_input(rng):
     with pytest.raises(ValueError, match="labels must lie"):
         check_labels(pts, off, np.array([0, 1, -2, -1]), 2)
     for bad in (dict(partners=0), dict(max_spread=0.0), dict(max_distance=-1.0), dict(reject=0.0), dict(accept=-0.1),
-                dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5)):
+                dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
+                dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)

@@ -8,14 +8,20 @@ them), and each labeled point can be tested against them in its own frame:
 
 1. pairs (rigid_pairs): for each label, the `partners` labels whose distance to it
    varies least over the take (median absolute deviation under max_spread, median
-   distance under max_distance, seen together in min_frames sampled frames);
-2. reject (check_labels): a point whose median residual | |p - p_j| - d_j | over its
-   partners j seen in its frame exceeds `reject` loses its label (a ghost near the body
-   taking an occluded marker's label, two neighbours swapped);
-3. fill: a label missing from a frame goes to an unlabeled point of that frame whose
-   median residual over at least three seen partners is under `accept` and clearly
-   the best (the next free point's at least `margin` times larger), each point to at
-   most one label (the one it fits best).
+   distance under max_distance, seen together in min_frames sampled frames); a
+   labeled point's residual is the median of | |p - p_j| - d_j | over its label's
+   partners j seen in its frame;
+2. exchange (_swaps): two points of a frame that both fit their labels worse than
+   swap_above swap them when that cuts their summed residual enough (two
+   neighbours given each other's label);
+3. reject: a point whose residual exceeds `reject` loses its label (a ghost near the
+   body taking an occluded marker's label);
+4. fill (_fills): a label missing from a frame goes to an unlabeled point of that
+   frame whose residual over at least three seen partners is under `accept` and
+   clearly the best (the next free point's at least `margin` times larger), each
+   point to at most one label (the one it fits best);
+5. again, `passes` rounds in all, each with pairs learned from the labels the round
+   before left.
 
 Distances only: nothing here depends on the frame rate, the global orientation or the
 networks. Units: metres.
@@ -44,6 +50,11 @@ class RigidCheck:
         residual is at least margin times its own.
     min_frames: sampled frames a pair must be seen together in.
     sample_frames: at most this many frames, evenly spaced, give the pairs' statistics.
+    swap_above, swap_gain: metres, and a ratio: two labeled points of a frame that both fit
+        their labels worse than swap_above exchange them when that cuts their summed
+        residual to under swap_gain of what it was (swap_above inf: never).
+    passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
+        the round before left (the filled ones widen what the next round sees).
 
     Defaults chosen on 16 training-split takes (docs/labeling.md)."""
 
@@ -54,7 +65,10 @@ class RigidCheck:
     accept: float = 0.008
     margin: float = 2.0
     min_frames: int = 30
-    sample_frames: int = 300
+    sample_frames: int = 150
+    passes: int = 3
+    swap_above: float = 0.008
+    swap_gain: float = 0.2
 
     def __post_init__(self):
         checks = {
@@ -68,6 +82,9 @@ class RigidCheck:
                            and self.min_frames >= 1),
             "sample_frames": (self.sample_frames, "an int >= 1", isinstance(self.sample_frames, (int, np.integer))
                               and self.sample_frames >= 1),
+            "swap_above": (self.swap_above, ">= 0 metres", 0 <= self.swap_above <= np.inf),
+            "swap_gain": (self.swap_gain, "in (0, 1]", 0 < self.swap_gain <= 1),
+            "passes": (self.passes, "an int >= 1", isinstance(self.passes, (int, np.integer)) and self.passes >= 1),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -129,26 +146,68 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck) -> RigidPairs:
 
 
 def _median_residuals(x: np.ndarray, frames: np.ndarray, labels: np.ndarray, markers: np.ndarray,
-                      pairs: RigidPairs) -> tuple[np.ndarray, np.ndarray]:
+                      pairs: RigidPairs, moved: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """For points x (M, 3) in frames (M,) tried as labels (M,): the median over the label's
     partners seen in that frame of | |x - p_j| - rest_j | (metres, NaN when none is seen)
-    and how many were seen (M,)."""
+    and how many were seen (M,). moved: (labels (M,), positions (M, 3)): for each point,
+    one label whose position in its frame is taken to be the given one instead."""
     partner = pairs.partners[labels]  # (M, K)
     at = markers[frames[:, None], partner]  # (M, K, 3)
+    if moved is not None:
+        at = np.where((partner == moved[0][:, None])[..., None], moved[1][:, None], at)
     seen = pairs.valid[labels] & np.isfinite(at[..., 0])
-    residual = np.abs(np.linalg.norm(x[:, None].astype(np.float64) - at, axis=-1) - pairs.rest[labels])
+    diff = x[:, None] - at
+    residual = np.abs(np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)) - pairs.rest[labels])  # float32: 0.1 um
     return nan_median(np.where(seen, residual, np.nan), 1), seen.sum(1)
 
 
-def _rejected(points, frame, labels, markers, pairs, check) -> np.ndarray:
-    """(P,) bool: labeled points whose median residual exceeds check.reject."""
-    out = np.zeros(len(labels), bool)
+def _point_residuals(points, frame, labels, markers, pairs) -> tuple[np.ndarray, np.ndarray]:
+    """(P,) median residual of every labeled point as its own label (NaN for the others)
+    and (P,) how many of its partners were seen, block by block."""
+    residual, seen = np.full(len(labels), np.nan), np.zeros(len(labels), np.int64)
     real = np.nonzero(labels >= 0)[0]
     for start in range(0, len(real), POINT_CHUNK):
         idx = real[start:start + POINT_CHUNK]
-        median, seen = _median_residuals(points[idx], frame[idx], labels[idx], markers, pairs)
-        out[idx] = (seen >= MIN_REJECT_PARTNERS) & (median > check.reject)
-    return out
+        residual[idx], seen[idx] = _median_residuals(points[idx], frame[idx], labels[idx], markers, pairs)
+    return residual, seen
+
+
+def _same_frame_pairs(members: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair (a, b), a before b, of the sorted point ids `members` that share a frame."""
+    f = frame[members]
+    start = np.searchsorted(f, f, "left")
+    end = np.searchsorted(f, f, "right")
+    after = end - np.arange(len(members)) - 1  # later members of the same frame
+    a = np.repeat(np.arange(len(members)), after)
+    b = a + 1 + (np.arange(len(a)) - np.repeat(np.cumsum(after) - after, after))
+    del start
+    return members[a], members[b]
+
+
+def _swaps(points, frame, labels, markers, pairs, check, residual, seen) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) point ids whose labels are to be exchanged: both fit their own labels worse
+    than check.swap_above, they lie within check.max_distance, and the exchange cuts
+    their summed residual to under check.swap_gain of what it was; best gain first, each
+    point in at most one. residual, seen: _point_residuals of the labels."""
+    doubtful = np.nonzero((seen >= MIN_REJECT_PARTNERS) & (residual > check.swap_above))[0]
+    a, b = _same_frame_pairs(doubtful, frame)
+    near = np.einsum("mc,mc->m", points[a] - points[b], points[a] - points[b]) < check.max_distance ** 2
+    a, b = a[near], b[near]  # farther apart, no pair holds both
+    if not len(a):
+        return a, b
+    la, lb = labels[a], labels[b]
+    # Each as the other's label, with the other moved to its place in the partners.
+    ra = _median_residuals(points[b], frame[b], la, markers, pairs, (lb, points[a]))[0]
+    rb = _median_residuals(points[a], frame[a], lb, markers, pairs, (la, points[b]))[0]
+    before, after = residual[a] + residual[b], ra + rb
+    ok = np.isfinite(after) & (after < check.swap_gain * before)
+    a, b, gain = a[ok], b[ok], (before - after)[ok]
+    taken = np.zeros(len(labels), bool)
+    keep = np.zeros(len(a), bool)
+    for i in np.argsort(-gain, kind="stable"):  # few: the doubtful pairs of a frame
+        if not taken[a[i]] and not taken[b[i]]:
+            taken[a[i]] = taken[b[i]] = keep[i] = True
+    return a[keep], b[keep]
 
 
 def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.ndarray, np.ndarray]:
@@ -210,13 +269,23 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
     if not len(points) or n_labels < 2:
         return out
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
-    markers = labeled_markers(points, offsets, out, n_labels)
-    pairs = rigid_pairs(markers, check)
-    if not pairs.valid.any():
-        return out
-    drop = _rejected(points, frame, out, markers, pairs, check)
-    markers[frame[drop], out[drop]] = np.nan
-    out[drop] = -1
-    point, label = _fills(points, offsets, frame, out, markers, pairs, check)
-    out[point] = label
+    for _ in range(check.passes):
+        markers = labeled_markers(points, offsets, out, n_labels)
+        pairs = rigid_pairs(markers, check)
+        if not pairs.valid.any():
+            break
+        residual, seen = _point_residuals(points, frame, out, markers, pairs)
+        if check.swap_above < np.inf:
+            a, b = _swaps(points, frame, out, markers, pairs, check, residual, seen)
+            if len(a):
+                out[a], out[b] = out[b], out[a].copy()
+                markers[frame[a], out[a]], markers[frame[b], out[b]] = points[a], points[b]
+                # Only the frames of the exchanges have new residuals.
+                again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
+                residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
+        drop = (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)
+        markers[frame[drop], out[drop]] = np.nan
+        out[drop] = -1
+        point, label = _fills(points, offsets, frame, out, markers, pairs, check)
+        out[point] = label
     return out
