@@ -130,15 +130,21 @@ def _one_pass_naive(points, offsets, labels, n_labels, check):
                     r, n = residual(points[p], t, labels[p], markers)
                     if n >= 2 and r > check.swap_above:
                         doubtful.append((p, r))
+            free = [p for p in range(offsets[t], offsets[t + 1]) if labels[p] < 0]
             for i, (a, r_a) in enumerate(doubtful):
-                for b, r_b in doubtful[i + 1:]:
+                # with a later doubtful point: the two swap labels; with a free one: it takes a's
+                for b, r_b in doubtful[i + 1:] + [(p, None) for p in free]:
                     if np.sum((points[a] - points[b]) ** 2) >= check.max_distance ** 2:
                         continue
                     exchanged = markers.copy()
-                    exchanged[t, labels[a]], exchanged[t, labels[b]] = points[b], points[a]
-                    after = residual(points[b], t, labels[a], exchanged)[0] + residual(points[a], t, labels[b], exchanged)[0]
-                    if np.isfinite(after) and after < check.swap_gain * (r_a + r_b):
-                        swaps.append((-(r_a + r_b - after), len(swaps), a, b))
+                    exchanged[t, labels[a]] = points[b]
+                    after = residual(points[b], t, labels[a], exchanged)[0]
+                    if r_b is not None:
+                        exchanged[t, labels[b]] = points[a]
+                        after = residual(points[b], t, labels[a], exchanged)[0] + residual(points[a], t, labels[b], exchanged)[0]
+                    before = r_a + (r_b or 0.0)
+                    if np.isfinite(after) and after < check.swap_gain * before:
+                        swaps.append((-(before - after), len(swaps), a, b))
         used = set()
         for _, _, a, b in sorted(swaps):
             if a not in used and b not in used:
@@ -223,9 +229,28 @@ def test_check_labels_mends_ghosts_misses_and_swaps(rng):
             b = next(p for p in real if truth[p] // 4 != truth[a] // 4)
             pred[a], pred[b] = pred[b], pred[a]
             swapped += [a, b]
+    # A ghost 1.2 cm off a marker, away from the rest of its segment, holds its label while
+    # the marker is called a ghost (too near to be rejected): the label moves to the marker.
+    duplicates, held = [], []
+    for t in range(2, 150, 15):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        seen = np.bincount(truth[idx][truth[idx] >= 0] // 4, minlength=4)
+        real = [p for p in idx if truth[p] >= 0 and seen[truth[p] // 4] == 4]
+        ghost = idx[truth[idx] < 0][0]
+        # The marker farthest from its segment's centre, moved further out.
+        away = [points[p] - markers[t, truth[p] // 4 * 4:truth[p] // 4 * 4 + 4].mean(0) for p in real[2:]]
+        k = int(np.argmax([np.linalg.norm(v) for v in away]))
+        marker = real[2 + k]
+        points[ghost] = points[marker] + 0.012 * away[k] / np.linalg.norm(away[k])
+        pred[ghost], pred[marker] = truth[marker], -1
+        duplicates.append(ghost)
+        held.append(marker)
     before = pred.copy()
     out = check_labels(points, offsets, pred, 16, RigidCheck())
     np.testing.assert_array_equal(pred, before)  # the input stays as it was
+    assert (out[duplicates] == -1).all()
+    np.testing.assert_array_equal(out[held], truth[held])
+    assert (check_labels(points, offsets, pred, 16, RigidCheck(swap_above=np.inf))[duplicates] >= 0).all()
     assert (out[ghost_taken] == -1).all()
     np.testing.assert_array_equal(out[missed], truth[missed])
     np.testing.assert_array_equal(out[swapped], truth[swapped])

@@ -11,8 +11,9 @@ them), and each labeled point can be tested against them in its own frame:
    distance under max_distance, seen together in min_frames sampled frames); a
    labeled point's residual is the median of | |p - p_j| - d_j | over its label's
    partners j seen in its frame;
-2. exchange (_swaps): two points of a frame that both fit their labels worse than
-   swap_above swap them when that cuts their summed residual enough (two
+2. exchange (_exchanges): a point that fits its label worse than swap_above gives it
+   to a free point of its frame, or swaps it with another such point, when that cuts
+   the summed residual enough (a ghost 1-3 cm off a marker holding its label, two
    neighbours given each other's label);
 3. reject: a point whose residual exceeds `reject` loses its label (a ghost near the
    body taking an occluded marker's label);
@@ -50,9 +51,10 @@ class RigidCheck:
         residual is at least margin times its own.
     min_frames: sampled frames a pair must be seen together in.
     sample_frames: at most this many frames, evenly spaced, give the pairs' statistics.
-    swap_above, swap_gain: metres, and a ratio: two labeled points of a frame that both fit
-        their labels worse than swap_above exchange them when that cuts their summed
-        residual to under swap_gain of what it was (swap_above inf: never).
+    swap_above, swap_gain: metres, and a ratio: a point that fits its label worse than
+        swap_above gives it to a free point of its frame, or swaps it with another such
+        point, when that cuts the summed residual to under swap_gain of what it was
+        (swap_above inf: never).
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
@@ -67,8 +69,8 @@ class RigidCheck:
     min_frames: int = 30
     sample_frames: int = 150
     passes: int = 3
-    swap_above: float = 0.008
-    swap_gain: float = 0.2
+    swap_above: float = 0.006
+    swap_gain: float = 0.5
 
     def __post_init__(self):
         checks = {
@@ -172,39 +174,47 @@ def _point_residuals(points, frame, labels, markers, pairs) -> tuple[np.ndarray,
     return residual, seen
 
 
-def _same_frame_pairs(members: np.ndarray, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every pair (a, b), a before b, of the sorted point ids `members` that share a frame."""
-    f = frame[members]
-    start = np.searchsorted(f, f, "left")
-    end = np.searchsorted(f, f, "right")
-    after = end - np.arange(len(members)) - 1  # later members of the same frame
-    a = np.repeat(np.arange(len(members)), after)
-    b = a + 1 + (np.arange(len(a)) - np.repeat(np.cumsum(after) - after, after))
-    del start
-    return members[a], members[b]
+def _same_frame_pairs(first: np.ndarray, second: np.ndarray, frame: np.ndarray,
+                      later_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair (a, b) of a in the sorted point ids `first` and b in the sorted
+    `second` that share a frame (b > a only, with later_only)."""
+    fb = frame[second]
+    lo = np.searchsorted(second, first, "right") if later_only else np.searchsorted(fb, frame[first], "left")
+    count = np.maximum(np.searchsorted(fb, frame[first], "right") - lo, 0)
+    a = np.repeat(np.arange(len(first)), count)
+    b = np.repeat(lo, count) + np.arange(len(a)) - np.repeat(np.cumsum(count) - count, count)
+    return first[a], second[b]
 
 
-def _swaps(points, frame, labels, markers, pairs, check, residual, seen) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b) point ids whose labels are to be exchanged: both fit their own labels worse
-    than check.swap_above, they lie within check.max_distance, and the exchange cuts
-    their summed residual to under check.swap_gain of what it was; best gain first, each
-    point in at most one. residual, seen: _point_residuals of the labels."""
+def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) point ids whose labels are to be exchanged. a fits its label worse than
+    check.swap_above; b is either another such point of its frame (the two swap labels)
+    or a free point of its frame (b takes a's label, a none); they lie within
+    check.max_distance, and the exchange cuts the summed residual to under
+    check.swap_gain of what it was. Best gain first, each point in at most one.
+    residual, seen: _point_residuals of the labels."""
     doubtful = np.nonzero((seen >= MIN_REJECT_PARTNERS) & (residual > check.swap_above))[0]
-    a, b = _same_frame_pairs(doubtful, frame)
+    swap_a, swap_b = _same_frame_pairs(doubtful, doubtful, frame, later_only=True)
+    move_a, move_b = _same_frame_pairs(doubtful, np.nonzero(labels < 0)[0], frame)
+    a, b = np.r_[swap_a, move_a], np.r_[swap_b, move_b]
     near = np.einsum("mc,mc->m", points[a] - points[b], points[a] - points[b]) < check.max_distance ** 2
     a, b = a[near], b[near]  # farther apart, no pair holds both
     if not len(a):
         return a, b
     la, lb = labels[a], labels[b]
-    # Each as the other's label, with the other moved to its place in the partners.
+    swap = lb >= 0
+    # Each as the other's label, with the other moved to its place among the partners.
     ra = _median_residuals(points[b], frame[b], la, markers, pairs, (lb, points[a]))[0]
-    rb = _median_residuals(points[a], frame[a], lb, markers, pairs, (la, points[b]))[0]
-    before, after = residual[a] + residual[b], ra + rb
+    rb = np.zeros(len(a), np.float32)
+    rb[swap] = _median_residuals(points[a[swap]], frame[a[swap]], lb[swap], markers, pairs,
+                                 (la[swap], points[b[swap]]))[0]
+    before = residual[a] + np.where(swap, residual[b], 0)
+    after = ra + rb
     ok = np.isfinite(after) & (after < check.swap_gain * before)
     a, b, gain = a[ok], b[ok], (before - after)[ok]
     taken = np.zeros(len(labels), bool)
     keep = np.zeros(len(a), bool)
-    for i in np.argsort(-gain, kind="stable"):  # few: the doubtful pairs of a frame
+    for i in np.argsort(-gain, kind="stable"):  # few: the doubtful points of a frame
         if not taken[a[i]] and not taken[b[i]]:
             taken[a[i]] = taken[b[i]] = keep[i] = True
     return a[keep], b[keep]
@@ -276,10 +286,13 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
             break
         residual, seen = _point_residuals(points, frame, out, markers, pairs)
         if check.swap_above < np.inf:
-            a, b = _swaps(points, frame, out, markers, pairs, check, residual, seen)
+            a, b = _exchanges(points, frame, out, markers, pairs, check, residual, seen)
             if len(a):
-                out[a], out[b] = out[b], out[a].copy()
-                markers[frame[a], out[a]], markers[frame[b], out[b]] = points[a], points[b]
+                label_a, label_b = out[a], out[b]
+                out[a], out[b] = label_b, label_a
+                markers[frame[b], label_a] = points[b]
+                swapped = label_b >= 0  # the others were moves: a is free now
+                markers[frame[a][swapped], label_b[swapped]] = points[a][swapped]
                 # Only the frames of the exchanges have new residuals.
                 again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
                 residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
