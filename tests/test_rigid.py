@@ -43,7 +43,8 @@ def rigid_pairs_naive(markers, check):
                 continue
             rest = np.median(d)
             spread = np.median(np.abs(d - rest))
-            if rest < check.max_distance and spread < check.max_spread:
+            outside = np.mean(np.abs(d - rest) > check.reject)
+            if rest < check.max_distance and spread < check.max_spread and outside <= check.max_outside:
                 cands.append((spread, j, rest))
         rows.append(sorted(cands)[: check.partners])
     return rows
@@ -91,7 +92,8 @@ def test_rigid_pairs_match_the_naive_loops(rng):
     markers[:, 3] += np.sin(np.arange(90) / 5.0)[:, None] * 0.05
     markers[:, 9] += rng.normal(scale=0.03, size=(90, 3))
     for check in (RigidCheck(partners=3, min_frames=20), RigidCheck(partners=8, max_spread=0.003, min_frames=20),
-                  RigidCheck(partners=2, sample_frames=40, min_frames=10, max_distance=0.1)):
+                  RigidCheck(partners=2, sample_frames=40, min_frames=10, max_distance=0.1),
+                  RigidCheck(partners=4, min_frames=20, reject=0.004, max_outside=0.2)):
         pairs = rigid_pairs(markers, check)
         want = rigid_pairs_naive(markers, check)
         for i, row in enumerate(want):
@@ -101,6 +103,12 @@ def test_rigid_pairs_match_the_naive_loops(rng):
             np.testing.assert_allclose(pairs.rest[i, :k], [r for _, _, r in row], rtol=1e-5)
     pairs = rigid_pairs(markers, RigidCheck(partners=3, min_frames=20))
     assert not pairs.valid[3].any() and not pairs.valid[9].any()
+    # A pair rigid for 70 % of the take and 5 cm off for the rest (a knee bent for a
+    # while): a partner only when max_outside allows 30 % of the frames off.
+    bent = _rigid_take(rng, T=100, segments=1, per_segment=2)
+    bent[70:, 1] += np.float32([0.05, 0.0, 0.0])
+    assert not rigid_pairs(bent, RigidCheck(min_frames=20)).valid.any()
+    assert rigid_pairs(bent, RigidCheck(min_frames=20, max_outside=0.35)).valid.all()
 
 
 def check_labels_naive(points, offsets, labels, n_labels, check):
@@ -295,6 +303,31 @@ def test_check_labels_rejects_bad_input(rng):
         check_labels(pts, off, np.array([0, 1, -2, -1]), 2)
     for bad in (dict(partners=0), dict(max_spread=0.0), dict(max_distance=-1.0), dict(reject=0.0), dict(accept=-0.1),
                 dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
-                dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5)):
+                dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5),
+                dict(max_outside=-0.1), dict(max_outside=1.5)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
+
+
+@pytest.mark.parametrize("name", ["KneeltoProne01", "PronetoRun01"])
+def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_data, name):
+    """The labeled real captures (another suit, real soft tissue, a kneeling actor): their
+    own labels barely change, and most of the errors put into them are mended."""
+    from romo.eval.metrics import shuffled_cloud
+    from romo.io.c3d import read_c3d
+
+    cap = read_c3d(shared_data / "c3d" / "raw" / f"{name}.c3d")
+    points, offsets, truth = shuffled_cloud(cap.markers, np.random.default_rng(0))
+    N = cap.markers.shape[1]
+    out = check_labels(points, offsets, truth, N)
+    assert (out != truth).mean() < 0.002  # measured: 0.10 % and 0.11 %
+    # In every tenth frame two labels swapped, in every tenth another one missed.
+    rng = np.random.default_rng(1)
+    wrong = truth.copy()
+    T = len(offsets) - 1
+    for t in range(0, T, 10):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        a, b, c = rng.choice(idx[truth[idx] >= 0], 3, replace=False)
+        wrong[a], wrong[b], wrong[c] = truth[b], truth[a], -1
+    out = check_labels(points, offsets, wrong, N)
+    assert (out != truth).sum() < 0.5 * (wrong != truth).sum()  # measured: 0.40 and 0.46

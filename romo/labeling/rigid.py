@@ -8,7 +8,8 @@ them), and each labeled point can be tested against them in its own frame:
 
 1. pairs (rigid_pairs): for each label, the `partners` labels whose distance to it
    varies least over the take (median absolute deviation under max_spread, median
-   distance under max_distance, seen together in min_frames sampled frames); a
+   distance under max_distance, seen together in min_frames sampled frames, off
+   their median by more than `reject` in at most max_outside of them); a
    labeled point's residual is the median of | |p - p_j| - d_j | over its label's
    partners j seen in its frame;
 2. exchange (_exchanges): a point that fits its label worse than swap_above gives it
@@ -44,6 +45,10 @@ class RigidCheck:
     max_spread: metres, the most a pair's distance may deviate over the take (median
         absolute deviation) to count as rigid.
     max_distance: metres, pairs farther apart (median) are not used.
+    max_outside: the largest share of a pair's frames (sampled) whose distance is off its
+        median by more than `reject`: a pair rigid for most of a take but not all of it
+        (a thigh and a shank marker while the actor kneels) would reject the right labels
+        wherever it is not.
     reject, accept: metres, median residuals over the partners: above reject a point
         loses its label (inf: never); under accept a free point takes a missing label
         (0: never).
@@ -70,6 +75,7 @@ class RigidCheck:
     sample_frames: int = 150
     passes: int = 3
     swap_above: float = 0.006
+    max_outside: float = 0.1
     swap_gain: float = 0.5
 
     def __post_init__(self):
@@ -84,6 +90,7 @@ class RigidCheck:
                            and self.min_frames >= 1),
             "sample_frames": (self.sample_frames, "an int >= 1", isinstance(self.sample_frames, (int, np.integer))
                               and self.sample_frames >= 1),
+            "max_outside": (self.max_outside, "in [0, 1]", 0 <= self.max_outside <= 1),
             "swap_above": (self.swap_above, ">= 0 metres", 0 <= self.swap_above <= np.inf),
             "swap_gain": (self.swap_gain, "in (0, 1]", 0 < self.swap_gain <= 1),
             "passes": (self.passes, "an int >= 1", isinstance(self.passes, (int, np.integer)) and self.passes >= 1),
@@ -139,8 +146,10 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck) -> RigidPairs:
     count = np.isfinite(dist).sum(0)
     rest = nan_median(dist, 0)
     spread = nan_median(np.abs(dist - rest), 0)
+    with np.errstate(invalid="ignore"):
+        outside = (np.abs(dist - rest) > check.reject).sum(0) / np.maximum(count, 1)
     rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
-             & ~np.eye(N, dtype=bool))
+             & (outside <= check.max_outside) & ~np.eye(N, dtype=bool))
     K = min(check.partners, max(N - 1, 1))
     partners = np.argsort(np.where(rigid, spread, np.inf), 1, kind="stable")[:, :K]
     return RigidPairs(partners.astype(np.int64), np.take_along_axis(rest, partners, 1).astype(np.float32),
