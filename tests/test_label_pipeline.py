@@ -700,9 +700,9 @@ def test_the_rigid_check_runs_on_the_pooled_labels(rng):
     from romo.labeling.rigid import RigidCheck, check_labels
 
     # A still body with ghosts, labeled by noisy confidences that lean to the truth; in
-    # its first 15 frames one marker's point is 0.5 m off its place, where it forms a
+    # its first 5 frames one marker's point is 0.5 m off its place, where it forms a
     # tracklet of its own that keeps the marker's label. With the check on, the labels
-    # are those pooled labels after check_labels, which drops those 15.
+    # are those pooled labels after check_labels, which drops those 5.
     take = still_take(frames=60)
     names = default_template().layout.names
     N = len(names)
@@ -711,7 +711,7 @@ def test_the_rigid_check_runs_on_the_pooled_labels(rng):
     conf[np.arange(len(truth)), truth] += 0.6
     conf /= conf.sum(1, keepdims=True)
     frame = np.repeat(np.arange(len(take.offsets) - 1), np.diff(take.offsets))
-    moved = (take.labels == names.index("LFHD")) & (frame < 15)
+    moved = (take.labels == names.index("LFHD")) & (frame < 5)
     points = take.points.copy()
     points[moved] += np.float32([0.5, 0.0, 0.0])
     raw = RawTake(points, take.offsets, take.rate)
