@@ -262,10 +262,18 @@ def moving_markers(T, N, rng, n_ghosts=0, drop=0.0, speed=0.01, dtype=np.float32
     vel = rng.normal(0, speed, (N, 3))
     wobble = rng.normal(0, speed / 4, (T, N, 3)).cumsum(0) * 0.1
     pos = start[None] + vel[None] * np.arange(T)[:, None, None] + wobble
+    return shuffled_frames(pos, rng, n_ghosts, drop, -1.5 * extent, 1.5 * extent, dtype)
+
+
+def shuffled_frames(pos, rng, n_ghosts, drop, ghost_low, ghost_high, dtype=np.float32):
+    """Marker positions (T, N, 3) as a raw take: each marker dropped with probability
+    `drop` per frame, n_ghosts uniform ghosts per frame in the box [ghost_low, ghost_high],
+    shuffled per frame. Returns points (P, 3), offsets (T + 1,), truth (P,) marker index or -1."""
+    T, N, _ = pos.shape
     pts, truth, offsets = [], [], [0]
     for t in range(T):
         keep = np.nonzero(rng.random(N) >= drop)[0]
-        g = rng.uniform(-1.5 * extent, 1.5 * extent, (n_ghosts, 3))
+        g = rng.uniform(ghost_low, ghost_high, (n_ghosts, 3))
         frame = np.concatenate([pos[t, keep], g])
         lab = np.concatenate([keep, np.full(n_ghosts, -1)])
         perm = rng.permutation(len(frame))

@@ -5,6 +5,8 @@ import warnings
 import numpy as np
 import pytest
 
+from reference import shuffled_frames
+
 from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers, nan_median, rigid_pairs
 
 
@@ -70,19 +72,9 @@ def _rigid_take(rng, T=120, segments=4, per_segment=4, spread=0.06, jitter=0.001
 
 def _cloud(markers, rng, ghosts_per_frame=2, drop=0.1):
     """Shuffled per-frame clouds of the visible markers plus far ghosts: points (P, 3),
-    offsets (T + 1,), true labels (P,)."""
-    T, N, _ = markers.shape
-    pts, lab, off = [], [], [0]
-    for t in range(T):
-        keep = np.nonzero(rng.random(N) > drop)[0]
-        g = rng.uniform([-1, -1, 0], [3, 1, 2], size=(ghosts_per_frame, 3))
-        p = np.concatenate([markers[t, keep], g])
-        l = np.concatenate([keep, np.full(ghosts_per_frame, -1)])
-        order = rng.permutation(len(p))
-        pts.append(p[order])
-        lab.append(l[order])
-        off.append(off[-1] + len(p))
-    return np.concatenate(pts).astype(np.float32), np.asarray(off, np.int64), np.concatenate(lab).astype(np.int32)
+    offsets (T + 1,), true labels (P,) int32."""
+    points, offsets, truth = shuffled_frames(markers, rng, ghosts_per_frame, drop, [-1, -1, 0], [3, 1, 2])
+    return points, offsets, truth.astype(np.int32)
 
 
 def test_rigid_pairs_match_the_naive_loops(rng):
