@@ -161,7 +161,9 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
     # apart. So every angle needed lies in a band of the pairwise matrix, (n, 4W + 1):
     # band[i, d] = angle(frame i, frame i + d - 2W), and a window's costs are differences
     # of prefix sums over that band (O(n W), where comparing every pair of each window
-    # took O(n W^2): 0.2 s of the 1.2 s stage on 600 frames at 120 Hz).
+    # took O(n W^2): 0.014 s against 0.046 s for the body's and hands' windows of the
+    # quick bench's 600 frames at 120 Hz; on 600 random rotations 0.005 s at W = 30, where
+    # the pairwise version took 0.11 s at W = 24).
     first = np.searchsorted(idx, idx - W, "left")
     last = np.searchsorted(idx, idx + W, "right") - 1
     other = np.arange(n)[:, None] + np.arange(-2 * W, 2 * W + 1)[None]
@@ -182,27 +184,6 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
     # The frame itself wins a tie (two rotations alone in a window tie, whatever they are).
     best = np.where(cost[:, W] <= cost.min(1) + 1e-6, W, cost.argmin(1))
     medoid = Rv[np.clip(np.arange(n) + best - W, 0, n - 1)]
-    off = np.degrees(np.arccos(np.clip((np.einsum("nij,nij->n", Rv, medoid) - 1) / 2, -1, 1)))
-    replace = off > max_deg
-    out[idx[replace]] = medoid[replace].astype(out.dtype)
-    return out
-    Rv = R[idx].astype(np.float64)
-    n, w = len(idx), 2 * window + 1
-    # Each valid frame's window among the valid frames, (n, w): those within `window`
-    # frames of it in time are at most `window` places away in that order.
-    pos = np.arange(n)[:, None] + np.arange(-window, window + 1)[None]
-    frame_of = idx[np.clip(pos, 0, n - 1)]
-    inside = (pos >= 0) & (pos < n) & (np.abs(frame_of - idx[:, None]) <= window)
-    win = Rv[np.clip(pos, 0, n - 1)]  # (n, w, 3, 3)
-    flat = win.reshape(n, w, 9)
-    cos = (flat @ flat.transpose(0, 2, 1) - 1) / 2  # trace(A^T B) = <A, B>
-    # The diagonal is zero by definition: computed, it is not, for matrices orthonormal to float32 only.
-    angle = np.where(np.eye(w, dtype=bool), 0.0, np.arccos(np.clip(cos, -1, 1)))  # (n, w, w) radians
-    cost = np.where(inside[:, None, :], angle, 0).sum(2)
-    cost = np.where(inside, cost, np.inf)
-    # The frame itself wins a tie (two rotations alone in a window tie, whatever they are).
-    best = np.where(cost[:, window] <= cost.min(1) + 1e-6, window, cost.argmin(1))
-    medoid = win[np.arange(n), best]
     off = np.degrees(np.arccos(np.clip((np.einsum("nij,nij->n", Rv, medoid) - 1) / 2, -1, 1)))
     replace = off > max_deg
     out[idx[replace]] = medoid[replace].astype(out.dtype)
