@@ -77,6 +77,13 @@ def _cloud(markers, rng, ghosts_per_frame=2, drop=0.1):
     return points, offsets, truth.astype(np.int32)
 
 
+def _one_point_per_label_and_frame(labels, offsets):
+    frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    real = labels >= 0
+    pairs = frame[real] * (labels.max() + 1) + labels[real]
+    return len(np.unique(pairs)) == len(pairs)
+
+
 def test_rigid_pairs_match_the_naive_loops(rng):
     markers = _rigid_take(rng, T=90)
     markers[rng.random(markers.shape[:2]) < 0.2] = np.nan
@@ -201,6 +208,7 @@ def test_check_labels_matches_the_naive_loops(rng):
         got = check_labels(points, offsets, pred, 16, check)
         want = check_labels_naive(points, offsets, pred, 16, check)
         np.testing.assert_array_equal(got, want)
+        assert _one_point_per_label_and_frame(got, offsets)
         # The rules are exercised: some labels dropped, some filled, some exchanged.
         assert ((got == -1) & (pred >= 0)).any() and ((got >= 0) & (pred == -1)).any()
         assert ((got >= 0) & (pred >= 0) & (got != pred)).any() or check.swap_above == np.inf
@@ -322,4 +330,25 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
         a, b, c = rng.choice(idx[truth[idx] >= 0], 3, replace=False)
         wrong[a], wrong[b], wrong[c] = truth[b], truth[a], -1
     out = check_labels(points, offsets, wrong, N)
-    assert (out != truth).sum() < 0.5 * (wrong != truth).sum()  # measured: 0.40 and 0.46
+    assert (out != truth).sum() < 0.5 * (wrong != truth).sum()
+    assert _one_point_per_label_and_frame(out, offsets)  # measured: 0.40 and 0.46
+
+
+def test_a_label_given_up_to_a_free_point_leaves_no_trace(rng):
+    # A ghost 10 cm off a marker holds its label (its residual over the reject threshold)
+    # while the marker is free; a free duplicate sits 1 mm off the last label's marker.
+    # The label moves to the marker, the ghost ends free, and nothing else changes: the
+    # last label keeps its one point (the duplicate stays free).
+    markers = _rigid_take(rng, T=60)
+    points, offsets, truth = _cloud(markers, rng, drop=0.0)
+    pred = truth.copy()
+    for t in range(0, 60, 12):  # a twelfth of the frames: label 2's pairs stay rigid
+        idx = np.arange(offsets[t], offsets[t + 1])
+        ghosts = idx[truth[idx] < 0]
+        holder, marker = ghosts[0], idx[truth[idx] == 2][0]
+        pred[holder], pred[marker] = 2, -1
+        points[holder] = points[marker] + np.float32([0.1, 0.0, 0.0])
+        points[ghosts[1]] = points[idx[truth[idx] == 15][0]] + np.float32([0.001, 0.0, 0.0])
+    out = check_labels(points, offsets, pred, 16)
+    assert _one_point_per_label_and_frame(out, offsets)
+    np.testing.assert_array_equal(out, truth)

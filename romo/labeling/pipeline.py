@@ -80,7 +80,7 @@ class LabelConfig:
     rigid: the take-level check of the labels against the marker pairs that keep their
         distance (romo.labeling.rigid); None: off. It needs the whole take, so it runs
         with tracklets only (use_tracklets). On 16 training-split takes body / hand F1
-        98.50 / 93.09 without it, 98.88 / 93.64 with it (docs/labeling.md).
+        98.50 / 93.09 without it, 98.88 / 93.65 with it (docs/labeling.md).
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.

@@ -305,7 +305,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                 # Only the frames of the exchanges have new residuals.
                 again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
                 residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
-        drop = (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)
+        drop = (out >= 0) & (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)  # moved ones are free
         markers[frame[drop], out[drop]] = np.nan
         out[drop] = -1
         point, label = _fills(points, offsets, frame, out, markers, pairs, check)
