@@ -271,8 +271,9 @@ def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.nd
 
 def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_labels: int,
                  check: RigidCheck = RigidCheck()) -> np.ndarray:
-    """The labels (P,) int32 after the rigid check (module docstring): rejected points
-    become -1, free points that fit a missing label take it. points (P, 3) metres,
+    """The labels (P,) int32 after the rigid check (module docstring): doubtful labels
+    exchanged, rejected points -1, free points that fit a missing label given it; still
+    at most one point per label and frame. points (P, 3) metres,
     offsets (T + 1,), labels (P,) in [-1, n_labels) with at most one point per label and
     frame (as label_batches resolves them). Inputs are not modified."""
     points = np.asarray(points, np.float32)
