@@ -31,7 +31,7 @@ from romo import kernels
 from romo.kernels import centre_frames, repack
 from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
                                  to_hand_frame)
-from romo.labeling.rigid import RigidCheck, check_labels
+from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
 from romo.labeling.tracklets import PartMotion, ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
@@ -621,10 +621,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
         labels = pool.labels(ids, off)
         if config.rigid is not None:
             labels = check_labels(raw.points, off, labels, N, config.rigid)
-    markers = np.full((T, N, 3), np.nan, np.float32)
-    frame = np.repeat(np.arange(T), np.diff(off))
+    markers = labeled_markers(raw.points, off, labels, N)
     real = labels >= 0
-    markers[frame[real], labels[real]] = raw.points[real]
     own = top_labels == labels[:, None]
     found = own.any(1) & real
     confidence = np.where(found, top_conf[np.arange(P), own.argmax(1)], np.where(real, 0, dustbin))
