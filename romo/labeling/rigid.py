@@ -63,20 +63,21 @@ class RigidCheck:
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
-    Defaults chosen on 16 training-split takes (docs/labeling.md)."""
+    Defaults chosen on 16 training-split takes, max_outside on the labeled real captures
+    (docs/labeling.md)."""
 
     partners: int = 8
     max_spread: float = 0.01
     max_distance: float = 0.35
+    max_outside: float = 0.1
     reject: float = 0.02
     accept: float = 0.008
     margin: float = 2.0
     min_frames: int = 30
     sample_frames: int = 150
-    passes: int = 3
     swap_above: float = 0.006
-    max_outside: float = 0.1
     swap_gain: float = 0.5
+    passes: int = 3
 
     def __post_init__(self):
         checks = {
