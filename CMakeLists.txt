@@ -34,9 +34,9 @@ endif()
 option(ROMO_OPENMP "Parallelise kernels over frames with OpenMP" ON)
 
 pybind11_add_module(_core
-  cpp/sinkhorn.cpp cpp/knn.cpp cpp/tracklets.cpp cpp/kinematics.cpp cpp/skinning.cpp
+  cpp/sinkhorn.cpp cpp/knn.cpp cpp/tracklets.cpp cpp/kinematics.cpp cpp/skinning.cpp cpp/rigid.cpp
   cpp/bindings/module.cpp cpp/bindings/sinkhorn.cpp cpp/bindings/knn.cpp
-  cpp/bindings/tracklets.cpp cpp/bindings/kinematics.cpp cpp/bindings/skinning.cpp)
+  cpp/bindings/tracklets.cpp cpp/bindings/kinematics.cpp cpp/bindings/skinning.cpp cpp/bindings/rigid.cpp)
 target_include_directories(_core PRIVATE cpp)
 target_link_libraries(_core PRIVATE Eigen3::Eigen nanoflann::nanoflann)
 target_compile_definitions(_core PRIVATE EIGEN_MPL2_ONLY)

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['build_tracklets', 'distance_descriptors', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'label_candidates', 'labels_from_candidates', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'tracklet_score_sums', 'twist_rotation', 'twist_swing']
+__all__: list[str] = ['build_tracklets', 'distance_descriptors', 'edge_extrema', 'edge_features', 'forward_kinematics', 'get_num_threads', 'has_openmp', 'inverse_kinematics', 'kabsch', 'knn_features', 'knn_positions', 'label_candidates', 'labels_from_candidates', 'rigid_residuals', 'set_num_threads', 'sinkhorn_log', 'skin_markers', 'swing_rotation', 'tracklet_edges', 'tracklet_labels', 'tracklet_score_sums', 'twist_rotation', 'twist_swing']
 def build_tracklets(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, features: numpy.typing.ArrayLike | None = None, window: typing.SupportsInt | typing.SupportsIndex = 8, th_pos: typing.SupportsFloat | typing.SupportsIndex = 0.05, th_fet: typing.SupportsFloat | typing.SupportsIndex = 1.0, lam: typing.SupportsFloat | typing.SupportsIndex = 0.1, fixed_ids: numpy.typing.ArrayLike | None = None, first_new_id: typing.SupportsInt | typing.SupportsIndex = 0, point_th_pos: numpy.typing.ArrayLike | None = None, gap_growth: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> numpy.ndarray:
     """
     Tracklets by greedy K-partite clique clustering (RoMo Sec. 3.2).
@@ -213,6 +213,25 @@ def labels_from_candidates(ids: numpy.typing.ArrayLike, offsets: numpy.typing.Ar
     
     Returns:
         (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.
+    """
+def rigid_residuals(points: numpy.typing.ArrayLike, frames: numpy.typing.ArrayLike, labels: numpy.typing.ArrayLike, markers: numpy.typing.ArrayLike, partners: numpy.typing.ArrayLike, rest: numpy.typing.ArrayLike, moved_labels: numpy.typing.ArrayLike | None = None, moved_points: numpy.typing.ArrayLike | None = None) -> tuple[numpy.ndarray, numpy.ndarray]:
+    """
+    How well points fit labels, by the take's rigid partner distances (romo.labeling.rigid).
+    
+    For point m tried as label l = labels[m] in frame t = frames[m]: the median over the
+    partners j = partners[l, k] (-1: none) seen in that frame (markers[t, j] not NaN) of
+    | |points[m] - markers[t, j]| - rest[l, k] |, and how many were seen.
+    
+    Args:
+        points: (M, 3) metres, finite.
+        frames: (M,) ints in [0, T); labels: (M,) ints in [0, N).
+        markers: (T, N, 3) metres, NaN where a label is not seen.
+        partners: (N, K) ints in [-1, N); rest: (N, K) metres, finite where a partner is given.
+        moved_labels, moved_points: (M,) ints in [-1, N) and (M, 3), or both None: for
+            point m, label moved_labels[m] (unless -1) is taken to sit at moved_points[m].
+    
+    Returns:
+        (median (M,) same dtype, NaN where no partner is seen; seen (M,) int64).
     """
 def set_num_threads(n: typing.SupportsInt | typing.SupportsIndex) -> None:
     """

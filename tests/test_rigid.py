@@ -352,3 +352,59 @@ def test_a_label_given_up_to_a_free_point_leaves_no_trace(rng):
     out = check_labels(points, offsets, pred, 16)
     assert _one_point_per_label_and_frame(out, offsets)
     np.testing.assert_array_equal(out, truth)
+
+
+def rigid_residuals_naive(points, frames, labels, markers, partners, rest, moved_labels=None, moved_points=None):
+    """Point by point, partner by partner, in float64."""
+    median, seen = np.full(len(points), np.nan), np.zeros(len(points), np.int64)
+    for m, (x, t, l) in enumerate(zip(points.astype(np.float64), frames, labels)):
+        r = []
+        for j, d in zip(partners[l], rest[l]):
+            if j < 0:
+                continue
+            p = moved_points[m] if moved_labels is not None and moved_labels[m] == j else markers[t, j]
+            if not np.isnan(p[0]):
+                r.append(abs(np.linalg.norm(x - p) - d))
+        seen[m] = len(r)
+        median[m] = np.median(r) if r else np.nan
+    return median, seen
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_rigid_residuals_kernel_matches_the_naive_loops(rng, dtype):
+    from romo import kernels
+
+    T, N, K, M = 7, 9, 4, 300
+    markers = rng.normal(size=(T, N, 3)).astype(dtype)
+    markers[rng.random((T, N)) < 0.3] = np.nan
+    partners = rng.integers(-1, N, size=(N, K))
+    rest = rng.uniform(0.05, 1.0, size=(N, K)).astype(dtype)
+    points = rng.normal(size=(M, 3)).astype(dtype)
+    frames, labels = rng.integers(0, T, M), rng.integers(0, N, M)
+    moved_labels, moved_points = rng.integers(-1, N, M), rng.normal(size=(M, 3)).astype(dtype)
+    tol = 1e-5 if dtype == np.float32 else 1e-12
+    for moved in ((None, None), (moved_labels, moved_points)):
+        got, seen = kernels.rigid_residuals(points, frames, labels, markers, partners, rest, *moved)
+        want, want_seen = rigid_residuals_naive(points, frames, labels, markers, partners, rest, *moved)
+        assert got.dtype == dtype and seen.dtype == np.int64
+        np.testing.assert_array_equal(seen, want_seen)
+        np.testing.assert_array_equal(np.isnan(got), np.isnan(want))
+        np.testing.assert_allclose(got, want, atol=tol)
+    assert (seen == 0).any() and (seen >= 2).any()  # both cases occur
+    bad = dict(points=points, frames=frames, labels=labels, markers=markers, partners=partners, rest=rest)
+    for key, value, message in (("frames", frames + T, "frames"), ("labels", labels - N - 1, "labels"),
+                                ("partners", partners + N, "partners"), ("points", points[:, :2], "points"),
+                                ("rest", rest[:, :2], "rest"), ("markers", markers.astype(np.float16), "markers")):
+        with pytest.raises(ValueError, match=message):
+            kernels.rigid_residuals(**{**bad, key: value})
+    loose = rest.copy()
+    loose[partners < 0] = np.nan  # no partner there: not read
+    np.testing.assert_array_equal(kernels.rigid_residuals(**{**bad, "rest": loose})[0],
+                                  kernels.rigid_residuals(**bad)[0])
+    loose[partners >= 0] = np.nan
+    with pytest.raises(ValueError, match="rest"):
+        kernels.rigid_residuals(**{**bad, "rest": loose})
+    with pytest.raises(ValueError, match="both or neither"):
+        kernels.rigid_residuals(**bad, moved_labels=moved_labels)
+    with pytest.raises(ValueError, match="points"):
+        kernels.rigid_residuals(**{**bad, "points": np.where(points > 2, np.nan, points)})

@@ -13,6 +13,7 @@ void bind_knn(py::module_& m);
 void bind_tracklets(py::module_& m);
 void bind_kinematics(py::module_& m);
 void bind_skinning(py::module_& m);
+void bind_rigid(py::module_& m);
 }  // namespace romo::bind
 
 PYBIND11_MODULE(_core, m) {
@@ -43,4 +44,5 @@ PYBIND11_MODULE(_core, m) {
   romo::bind::bind_tracklets(m);
   romo::bind::bind_kinematics(m);
   romo::bind::bind_skinning(m);
+  romo::bind::bind_rigid(m);
 }

@@ -34,6 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from romo import kernels
+
 MIN_REJECT_PARTNERS = 2  # partners seen in the frame before a label can be rejected
 MIN_FILL_PARTNERS = 3  # partners seen in the frame before a missing label can be filled
 POINT_CHUNK = 1 << 18  # points (or candidate pairs) per block of residuals: bounded memory on long takes
@@ -161,16 +163,13 @@ def _median_residuals(x: np.ndarray, frames: np.ndarray, labels: np.ndarray, mar
                       pairs: RigidPairs, moved: tuple | None = None) -> tuple[np.ndarray, np.ndarray]:
     """For points x (M, 3) in frames (M,) tried as labels (M,): the median over the label's
     partners seen in that frame of | |x - p_j| - rest_j | (metres, NaN when none is seen)
-    and how many were seen (M,). moved: (labels (M,), positions (M, 3)): for each point,
-    one label whose position in its frame is taken to be the given one instead."""
-    partner = pairs.partners[labels]  # (M, K)
-    at = markers[frames[:, None], partner]  # (M, K, 3)
-    if moved is not None:
-        at = np.where((partner == moved[0][:, None])[..., None], moved[1][:, None], at)
-    seen = pairs.valid[labels] & np.isfinite(at[..., 0])
-    diff = x[:, None] - at
-    residual = np.abs(np.sqrt(np.einsum("mkc,mkc->mk", diff, diff)) - pairs.rest[labels])  # float32: 0.1 um
-    return nan_median(np.where(seen, residual, np.nan), 1), seen.sum(1)
+    and how many were seen (M,), by the C++ kernel (kernels.rigid_residuals). moved:
+    (labels (M,), positions (M, 3)): for each point, one label whose position in its
+    frame is taken to be the given one instead."""
+    partners = np.where(pairs.valid, pairs.partners, -1)
+    moved_labels, moved_points = (None, None) if moved is None else (moved[0], np.asarray(moved[1], np.float32))
+    return kernels.rigid_residuals(np.asarray(x, np.float32), frames, labels, markers, partners, pairs.rest,
+                                   moved_labels, moved_points)
 
 
 def _point_residuals(points, frame, labels, markers, pairs) -> tuple[np.ndarray, np.ndarray]:
