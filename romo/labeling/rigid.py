@@ -38,7 +38,6 @@ from romo import kernels
 
 MIN_REJECT_PARTNERS = 2  # partners seen in the frame before a label can be rejected
 MIN_FILL_PARTNERS = 3  # partners seen in the frame before a missing label can be filled
-POINT_CHUNK = 1 << 18  # points (or candidate pairs) per block of residuals: bounded memory on long takes
 
 
 @dataclass(frozen=True)
@@ -174,12 +173,11 @@ def _median_residuals(x: np.ndarray, frames: np.ndarray, labels: np.ndarray, mar
 
 def _point_residuals(points, frame, labels, markers, pairs) -> tuple[np.ndarray, np.ndarray]:
     """(P,) median residual of every labeled point as its own label (NaN for the others)
-    and (P,) how many of its partners were seen, block by block."""
+    and (P,) how many of its partners were seen. The kernel keeps no per-partner
+    temporaries, so the whole take goes at once."""
     residual, seen = np.full(len(labels), np.nan), np.zeros(len(labels), np.int64)
     real = np.nonzero(labels >= 0)[0]
-    for start in range(0, len(real), POINT_CHUNK):
-        idx = real[start:start + POINT_CHUNK]
-        residual[idx], seen[idx] = _median_residuals(points[idx], frame[idx], labels[idx], markers, pairs)
+    residual[real], seen[real] = _median_residuals(points[real], frame[real], labels[real], markers, pairs)
     return residual, seen
 
 
@@ -247,10 +245,7 @@ def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.nd
     cand_label = missing_l[cand_slot]
     if not len(cand_point):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    score = np.empty(len(cand_point))
-    for s in range(0, len(cand_point), POINT_CHUNK):
-        sl = slice(s, s + POINT_CHUNK)
-        score[sl] = _median_residuals(points[cand_point[sl]], frame[cand_point[sl]], cand_label[sl], markers, pairs)[0]
+    score = _median_residuals(points[cand_point], frame[cand_point], cand_label, markers, pairs)[0].astype(np.float64)
     # Per missing label: its best free point, which must beat the next one by the margin.
     order = np.lexsort((score, cand_slot))
     slot_sorted, score_sorted = cand_slot[order], score[order]
