@@ -22,7 +22,12 @@ class RawTake:
             raise ValueError("RawTake: offsets must be (T + 1,) non-decreasing from 0 to P")
         if not self.rate > 0:
             raise ValueError(f"RawTake: rate must be > 0 Hz, got {self.rate}")
-        object.__setattr__(self, "points", pts.astype(np.float32, copy=False))
+        pts = pts.astype(np.float32, copy=False)
+        if not np.isfinite(pts).all():
+            bad = int(np.nonzero(~np.isfinite(pts).all(1))[0][0])
+            raise ValueError(f"RawTake: points must be finite (a point not seen is left out of its frame), "
+                             f"point {bad} is {pts[bad].tolist()}")
+        object.__setattr__(self, "points", pts)
         object.__setattr__(self, "offsets", off.astype(np.int64, copy=False))
 
     @property

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -214,6 +216,67 @@ def test_untrained_models_keep_the_output_contract(staged, wrist_labels, tmp_pat
     np.testing.assert_array_equal(again.point_labels, label_take(raw, model, LabelConfig(batch_frames=7)).point_labels)
 
 
+def test_batches_side_by_side_give_the_labels_of_one_at_a_time():
+    take = still_take(frames=40)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
+    before = torch.get_num_threads()
+    one = label_take(raw, model, LabelConfig(batch_frames=6, workers=1))
+    for workers in (2, 3):
+        out = label_take(raw, model, LabelConfig(batch_frames=6, workers=workers))
+        np.testing.assert_array_equal(out.point_labels, one.point_labels)
+        np.testing.assert_allclose(out.point_confidence, one.point_confidence, rtol=0, atol=1e-5)
+        assert torch.get_num_threads() == before
+
+
+def test_threaded_network_batches_come_in_order_and_clean_up():
+    from romo.labeling.pipeline import network_batches
+
+    take = still_take(frames=30)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
+    before = torch.get_num_threads()
+    serial = list(network_batches(model, raw, LabelConfig(batch_frames=4, workers=1)))
+    threaded = list(network_batches(model, raw, LabelConfig(batch_frames=4, workers=2)))
+    assert torch.get_num_threads() == before and len(threaded) == len(serial) == 8
+    for (t0, t1, c, f), (u0, u1, d, g) in zip(serial, threaded):
+        assert (t0, t1) == (u0, u1)
+        np.testing.assert_allclose(c, d, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(f, g, rtol=0, atol=1e-4)
+    # A consumer that stops early: the generator's clean-up restores torch's threads.
+    partial = network_batches(model, raw, LabelConfig(batch_frames=4, workers=2))
+    next(partial)
+    assert torch.get_num_threads() == 1
+    partial.close()
+    assert torch.get_num_threads() == before
+    # A batch that fails: its error reaches the consumer, and the threads come back.
+    class Broken(torch.nn.Module):
+        def forward(self, points, mask):
+            raise RuntimeError("broken segmenter")
+
+    broken = dataclasses.replace(model, segmenter=Broken())
+    with pytest.raises(RuntimeError, match="broken segmenter"):
+        list(network_batches(broken, raw, LabelConfig(batch_frames=4, workers=2)))
+    assert torch.get_num_threads() == before
+    with pytest.raises(RuntimeError, match="broken segmenter"):
+        label_take(raw, broken, LabelConfig(batch_frames=4, workers=2))
+    assert torch.get_num_threads() == before
+
+
+def test_raw_takes_reject_what_is_not_a_cloud():
+    pts, off = np.zeros((4, 3), np.float32), np.array([0, 2, 4])
+    for points, offsets, rate, message in ((np.zeros((4, 2)), off, 120.0, r"points must be \(P, 3\)"),
+                                           (pts, np.array([0, 3, 2, 4]), 120.0, "offsets must be"),
+                                           (pts, np.array([0, 2, 5]), 120.0, "offsets must be"),
+                                           (pts, off, 0.0, "rate must be > 0"),
+                                           (np.where(np.arange(4)[:, None] == 2, np.nan, pts), off, 120.0,
+                                            "point 2 is .*nan"),
+                                           (np.where(np.arange(4)[:, None] == 1, np.inf, pts), off, 120.0,
+                                            "points must be finite")):
+        with pytest.raises(ValueError, match=message):
+            RawTake(points, offsets, rate)
+
+
 def test_empty_frames_and_an_empty_take():
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS})
     take = still_take(frames=6)
@@ -331,7 +394,7 @@ def test_label_config_rejects_bad_values():
                 {"hand_steady_s": -0.1}, {"hand_steady_s": float("inf")}, {"hand_steady_deg": 181.0},
                 {"body_steady_s": -1.0}, {"body_steady_deg": -1.0}, {"dustbin_weight": 0.0},
                 {"dustbin_weight": float("nan")}, {"hand_wrist_weight": 1.5}, {"hand_wrist_weight": float("nan")},
-                {"refine_min_confidence": 2.0}):
+                {"refine_min_confidence": 2.0}, {"workers": 0}, {"workers": 1.5}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)
 

@@ -23,6 +23,9 @@ Step 5 is part of the labeling stage (label_batches), so it works on any confide
 """
 from __future__ import annotations
 
+import collections
+import concurrent.futures
+import contextlib
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -81,6 +84,9 @@ class LabelConfig:
         distance (romo.labeling.rigid); None: off. It needs the whole take, so it runs
         with tracklets only (use_tracklets). On 16 training-split takes body / hand F1
         98.50 / 93.09 without it, 98.88 / 93.65 with it (docs/labeling.md).
+    workers: threads that run network batches side by side, each single-threaded
+        (network_batches); None: torch.get_num_threads(), 1: one batch at a time on
+        torch's threads. The labels do not depend on it.
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
@@ -103,6 +109,7 @@ class LabelConfig:
     use_tracklets: bool = True
     use_features: bool = True
     sinkhorn_iters: int = 20
+    workers: int | None = None
     tracklets: TrackletConfig = field(default_factory=TrackletConfig)
     rigid: RigidCheck | None = field(default_factory=RigidCheck)
 
@@ -126,6 +133,8 @@ class LabelConfig:
         for name, (value, expected, ok) in checks.items():
             if not ok:
                 raise ValueError(f"LabelConfig.{name}: expected {expected}, got {value!r}")
+        if self.workers is not None and not (isinstance(self.workers, (int, np.integer)) and self.workers >= 1):
+            raise ValueError(f"LabelConfig.workers: expected an int >= 1 or None, got {self.workers!r}")
         if self.rigid is not None and not isinstance(self.rigid, RigidCheck):
             raise ValueError(f"LabelConfig.rigid: expected a RigidCheck or None, got {self.rigid!r}")
 
@@ -469,23 +478,54 @@ def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, 
 
 
 def network_batches(model, raw: RawTake, config: LabelConfig):
-    """Yields, for each batch of config.batch_frames frames [t0, t1), (t0, t1, confidences
-    (V, L + 1) (last column: dustbin), features (V, d)) of its V points; every frame is
-    centred on its mean first."""
-    T = raw.n_frames
+    """Yields, in order, for each batch of config.batch_frames frames [t0, t1), (t0, t1,
+    confidences (V, L + 1) (last column: dustbin), features (V, d)) of its V points;
+    every frame is centred on its mean first.
+
+    With W = config.workers (None: torch.get_num_threads()) over 1, W threads each run
+    a whole batch with single-threaded operations, at most W + 1 batches ahead of the
+    consumer (memory stays bounded): the networks' operations on ~80 points are too
+    small to keep two threads busy, whole batches side by side are not. torch's thread
+    count (process-wide) is 1 from the first batch until the generator is exhausted or
+    closed (contextlib.closing, as label_take does), then restored."""
+    import torch
+
+    workers = torch.get_num_threads() if config.workers is None else config.workers
+    starts = range(0, raw.n_frames, config.batch_frames)
+    if workers <= 1 or len(starts) <= 1:
+        for t0 in starts:
+            yield _network_batch(model, raw, config, t0)
+        return
+    before = torch.get_num_threads()
+    pool = concurrent.futures.ThreadPoolExecutor(workers, initializer=kernels.set_num_threads, initargs=(1,))
+    pending = collections.deque()
+    try:
+        torch.set_num_threads(1)
+        for t0 in starts:
+            pending.append(pool.submit(_network_batch, model, raw, config, t0))
+            if len(pending) > workers:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+    finally:
+        for future in pending:  # the consumer stopped early or a batch failed
+            future.cancel()
+        pool.shutdown(wait=True)
+        torch.set_num_threads(before)
+
+
+def _network_batch(model, raw: RawTake, config: LabelConfig, t0: int):
+    """(t0, t1, confidences, features) of the batch of frames from t0 (network_batches)."""
+    t1 = min(raw.n_frames, t0 + config.batch_frames)
+    a, b = raw.offsets[t0], raw.offsets[t1]
+    pts, counts = kernels.pad_ragged(raw.points[a:b], raw.offsets[t0:t1 + 1] - a)
+    mask = np.arange(pts.shape[1])[None] < counts[:, None]
+    if not mask.any():
+        return t0, t1, np.zeros((0, len(model.marker_names) + 1), np.float32), None
+    pts, _ = centre_frames(pts, mask)
     run = _staged_batch if model.staged else _whole_batch
-    L1 = len(model.marker_names) + 1
-    for t0 in range(0, T, config.batch_frames):
-        t1 = min(T, t0 + config.batch_frames)
-        a, b = raw.offsets[t0], raw.offsets[t1]
-        pts, counts = kernels.pad_ragged(raw.points[a:b], raw.offsets[t0:t1 + 1] - a)
-        mask = np.arange(pts.shape[1])[None] < counts[:, None]
-        if not mask.any():
-            yield t0, t1, np.zeros((0, L1), np.float32), None
-            continue
-        pts, _ = centre_frames(pts, mask)
-        c, f = run(model, pts, mask, config, raw.rate)
-        yield t0, t1, c, f
+    c, f = run(model, pts, mask, config, raw.rate)
+    return t0, t1, c, f
 
 
 def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -494,12 +534,13 @@ def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.nd
     P = len(raw.points)
     conf = np.zeros((P, len(model.marker_names) + 1), np.float32)
     feats = None
-    for t0, t1, c, f in network_batches(model, raw, config):
-        a, b = raw.offsets[t0], raw.offsets[t1]
-        conf[a:b] = c
-        if f is not None:
-            feats = np.zeros((P, f.shape[1]), np.float32) if feats is None else feats
-            feats[a:b] = f
+    with contextlib.closing(network_batches(model, raw, config)) as batches:
+        for t0, t1, c, f in batches:
+            a, b = raw.offsets[t0], raw.offsets[t1]
+            conf[a:b] = c
+            if f is not None:
+                feats = np.zeros((P, f.shape[1]), np.float32) if feats is None else feats
+                feats[a:b] = f
     return conf, (np.zeros((P, 1), np.float32) if feats is None else feats)
 
 
@@ -512,7 +553,9 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
         from romo.labeling.model import load_model
 
         model = load_model()
-    return label_batches(raw, network_batches(model, raw, config), tuple(model.marker_names), config, model.parts)
+    # Closed on any exit, so that an error in the labeling stage cannot leave torch single-threaded.
+    with contextlib.closing(network_batches(model, raw, config)) as batches:
+        return label_batches(raw, batches, tuple(model.marker_names), config, model.parts)
 
 
 def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, names, config: LabelConfig,
