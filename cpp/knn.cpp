@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <limits>
 #include "nanoflann_compat.h"
-#include <numeric>
 #include <vector>
 
 namespace romo {
@@ -38,6 +37,44 @@ void write_row(std::vector<std::pair<T, int64_t>>& cand, int64_t k, int64_t* idx
   }
 }
 
+// The kk smallest of row[0..m) by (value, index), ascending, into best_d / best_i:
+// one pass, each newcomer inserted into the sorted buffer. For k ~ 16 of m ~ 80 few
+// enter it, which beats sorting indices by an indirect comparison (2x on 256 frames
+// of 76 points, k = 16) and a selection then a sort of the k.
+template <class T>
+void smallest_k(const T* row, int64_t m, int64_t kk, T* best_d, int64_t* best_i) {
+  int64_t found = 0;
+  for (int64_t j = 0; j < m; ++j) {
+    const T v = row[j];
+    if (found < kk) {
+      ++found;
+    } else if (!(v < best_d[kk - 1])) {
+      continue;  // a tie with the last kept keeps it: the lower index came first
+    }
+    int64_t s = found - 1;
+    for (; s > 0 && v < best_d[s - 1]; --s) {  // after its equals: they have lower indices
+      best_d[s] = best_d[s - 1];
+      best_i[s] = best_i[s - 1];
+    }
+    best_d[s] = v;
+    best_i[s] = j;
+  }
+}
+
+// One row of the neighbour rule from the kk = min(k, m) nearest, ascending.
+template <class T>
+void write_sorted_row(const T* best_d, const int64_t* best_i, int64_t kk, int64_t k, int64_t* idx, T* dist2) {
+  for (int64_t s = 0; s < k; ++s) {
+    idx[s] = best_i[std::min(s, kk - 1)];
+    dist2[s] = best_d[std::min(s, kk - 1)];
+  }
+}
+
+// Frames up to this many points are searched by brute force, larger ones with a k-d
+// tree per frame. Measured at k = 16 on one thread: brute force 1.2x faster at 128
+// points, as fast at 160, 1.3x slower at 256.
+constexpr int64_t kBruteForceMax = 160;
+
 template <class T>
 void fill_padding(int64_t rows, int64_t k, int64_t* idx, T* dist2) {
   std::fill(idx, idx + rows * k, int64_t(-1));
@@ -56,6 +93,22 @@ void knn_positions(const T* points, int64_t B, int64_t n, const int64_t* counts,
     T* d_b = dist2 + b * n * k;
     fill_padding(n - m, k, idx_b + m * k, d_b + m * k);
     if (m == 0) continue;
+    if (m <= kBruteForceMax) {
+      const T* P = points + b * n * 3;
+      const int64_t kk = std::min(k, m);
+      std::vector<T> row(m), best_d(kk);
+      std::vector<int64_t> best_i(kk);
+      for (int64_t i = 0; i < m; ++i) {
+        const T* x = P + 3 * i;
+        for (int64_t j = 0; j < m; ++j) {  // the k-d tree's metric: dx^2 + dy^2 + dz^2 in that order
+          const T dx = x[0] - P[3 * j], dy = x[1] - P[3 * j + 1], dz = x[2] - P[3 * j + 2];
+          row[j] = dx * dx + dy * dy + dz * dz;
+        }
+        smallest_k(row.data(), m, kk, best_d.data(), best_i.data());
+        write_sorted_row(best_d.data(), best_i.data(), kk, k, idx_b + i * k, d_b + i * k);
+      }
+      continue;
+    }
     FrameCloud<T> cloud{points + b * n * 3, static_cast<size_t>(m)};
     FrameTree<T> tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
     tree.buildIndex();
@@ -94,16 +147,11 @@ void knn_features(const T* features, int64_t B, int64_t n, int64_t d, const int6
       for (int64_t j = i + 1; j < m; ++j) D(i, j) = D(j, i) = (X.row(i) - X.row(j)).squaredNorm();
     }
     const int64_t kk = std::min(k, m);
-    std::vector<int64_t> order(m);
-    std::vector<std::pair<T, int64_t>> cand(kk);
+    std::vector<T> best_d(kk);
+    std::vector<int64_t> best_i(kk);
     for (int64_t i = 0; i < m; ++i) {
-      std::iota(order.begin(), order.end(), int64_t(0));
-      const T* row = D.data() + i * m;
-      std::partial_sort(order.begin(), order.begin() + kk, order.end(), [row](int64_t a, int64_t c) {
-        return row[a] < row[c] || (row[a] == row[c] && a < c);
-      });
-      for (int64_t s = 0; s < kk; ++s) cand[s] = {row[order[s]], order[s]};
-      write_row(cand, k, idx_b + i * k, d_b + i * k);
+      smallest_k(D.data() + i * m, m, kk, best_d.data(), best_i.data());
+      write_sorted_row(best_d.data(), best_i.data(), kk, k, idx_b + i * k, d_b + i * k);
     }
   }
 }

@@ -41,10 +41,25 @@ def test_features_match_naive(rng, dtype, rtol):
 
 
 def test_large_frames_match_naive(rng):
-    x = rng.normal(size=(2, 400, 3))
-    counts = np.array([400, 257])
+    # Both searches: brute force up to 160 points a frame, a k-d tree above.
+    x = rng.normal(size=(4, 400, 3))
+    counts = np.array([400, 257, 161, 160])
     idx, d = knn_positions(x, 12, counts)
     check_against_naive(idx, d, x, 12, counts, 1e-12)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_exact_ties_go_to_the_lower_index(rng, dtype):
+    # Integer grid points: many neighbours at exactly the same distance, in a shuffled order.
+    grid = np.stack(np.meshgrid(np.arange(4), np.arange(4), np.arange(3), indexing="ij"), -1).reshape(-1, 3)
+    x = np.stack([grid[rng.permutation(len(grid))] for _ in range(3)]).astype(dtype)
+    wide = np.concatenate([x, np.zeros(x.shape[:2] + (5,), dtype)], -1)  # the same distances in 8-d
+    counts = np.array([48, 31, 9])
+    ref_idx, ref_d = knn_naive(x, 10, counts)
+    for fn, data in ((knn_positions, x), (knn_features, wide)):
+        idx, d = fn(data, 10, counts)
+        np.testing.assert_array_equal(idx, ref_idx)
+        np.testing.assert_array_equal(d, ref_d.astype(dtype))
 
 
 def test_rank_zero_is_the_point_itself(rng):
