@@ -40,10 +40,14 @@ inline std::string shape_str(const py::array& a) {
 
 [[noreturn]] inline void fail(const std::string& msg) { throw py::value_error(msg); }
 
-// float32 or float64, nothing else (no silent casts of ints or halves).
+// float32 or float64, nothing else (no silent casts of ints or halves). By kind and
+// size, not by identity with numpy's dtype objects: an unpickled array (from
+// multiprocessing, joblib, a pickle file) has an equal dtype that is another object,
+// and one in the other byte order is read through a native copy (contiguous).
 inline Precision precision_of(const py::array& a, const char* name) {
-  if (a.dtype().is(py::dtype::of<float>())) return Precision::f32;
-  if (a.dtype().is(py::dtype::of<double>())) return Precision::f64;
+  const py::dtype dt = a.dtype();
+  if (dt.kind() == 'f' && dt.itemsize() == 4) return Precision::f32;
+  if (dt.kind() == 'f' && dt.itemsize() == 8) return Precision::f64;
   fail(std::string(name) + ": expected a float32 or float64 array, got dtype " +
        std::string(py::str(a.dtype())));
 }
