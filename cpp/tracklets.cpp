@@ -370,17 +370,25 @@ std::vector<double> tracklet_score_sums(const int64_t* ids, int64_t P, const flo
 
 void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, int64_t n_tr,
                             const int64_t* cand_ptr, const int32_t* cand_label, const float* cand_score, int64_t L,
-                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet, bool split_conflicts) {
+                            int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet, bool split_conflicts,
+                            double share_prior, double q) {
   std::vector<int64_t> start, members;
   group_members(ids, P, n_tr, start, members);
   std::vector<int32_t> frame_of(P);
   for (int64_t t = 0; t < T; ++t)
     for (int64_t p = offsets[t]; p < offsets[t + 1]; ++p) frame_of[p] = static_cast<int32_t>(t);
-  // A tracklet's rank is its best candidate's score; one without candidates takes
-  // nothing, so where it is visited does not matter.
-  std::vector<float> best(n_tr, -1.f);
+  // A tracklet's rank is its best candidate's score, or that score's share of its
+  // members (share_prior >= 0); one without candidates takes nothing, so where it
+  // is visited does not matter.
+  std::vector<double> best(n_tr, -1.0);
   for (int64_t t = 0; t < n_tr; ++t)
-    for (int64_t c = cand_ptr[t]; c < cand_ptr[t + 1]; ++c) best[t] = std::max(best[t], cand_score[c]);
+    for (int64_t c = cand_ptr[t]; c < cand_ptr[t + 1]; ++c) best[t] = std::max(best[t], double(cand_score[c]));
+  if (share_prior >= 0) {
+    for (int64_t t = 0; t < n_tr; ++t) {
+      const double n = double(start[t + 1] - start[t]) + share_prior;
+      if (best[t] >= 0 && n > 0) best[t] /= (q == 0.0 || q == 1.0) ? n : std::pow(n, 1.0 / q);
+    }
+  }
   std::vector<int64_t> visit(n_tr);
   std::iota(visit.begin(), visit.end(), int64_t(0));
   std::stable_sort(visit.begin(), visit.end(), [&](int64_t a, int64_t b) { return best[a] > best[b]; });
@@ -478,7 +486,7 @@ void label_candidates(const double* sums, int64_t n_tr, int64_t L1, double q, st
 
 void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
                      const float* conf, int64_t L1, double q, int32_t* point_labels,
-                     std::vector<int32_t>& labels_per_tracklet, bool split_conflicts) {
+                     std::vector<int32_t>& labels_per_tracklet, bool split_conflicts, double share_prior) {
   int64_t n_tr = 0;
   for (int64_t p = 0; p < P; ++p) n_tr = std::max(n_tr, ids[p] + 1);
   const std::vector<double> sums = tracklet_score_sums(ids, P, conf, L1, q, n_tr);
@@ -487,7 +495,7 @@ void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int6
   std::vector<float> cand_score;
   label_candidates(sums.data(), n_tr, L1, q, cand_ptr, cand_label, cand_score, 0);
   labels_from_candidates(ids, P, offsets, T, n_tr, cand_ptr.data(), cand_label.data(), cand_score.data(), L1 - 1,
-                         point_labels, labels_per_tracklet, split_conflicts);
+                         point_labels, labels_per_tracklet, split_conflicts, share_prior, q);
 }
 
 }  // namespace romo

@@ -49,7 +49,12 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& graph, const float* 
 // Per tracklet, score_l = (sum_m c_ml^q)^(1/q) over its members (q > 0), or
 // the number of members whose arg-max is l (q = 0). confidences (P, L + 1),
 // column L being the dustbin. Tracklets are visited in descending order of
-// their best real-label score; each takes its highest-scoring real label that
+// their best real-label score (share_prior < 0), or of its share of the n
+// members, best / (n + share_prior)^(1/q) (best / (n + share_prior) for q = 0:
+// the share of the votes, as if share_prior more members voted for nothing;
+// for q > 0 the power mean of the members' confidences shrunk alike), so that
+// a long tracklet does not win its conflicts by its length alone; each takes
+// its highest-scoring real label that
 // scores above its dustbin score and is free in every frame the tracklet
 // spans; if there is none it is a ghost (-1). point_labels (P,).
 // split_conflicts: instead, each candidate in turn (best first) goes to the
@@ -58,7 +63,8 @@ std::vector<int64_t> cluster_tracklets(const TrackletGraph& graph, const float* 
 // label the tracklet took (its members may hold several).
 void tracklet_labels(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T,
                      const float* confidences, int64_t L1, double q, int32_t* point_labels,
-                     std::vector<int32_t>& labels_per_tracklet, bool split_conflicts = false);
+                     std::vector<int32_t>& labels_per_tracklet, bool split_conflicts = false,
+                     double share_prior = -1.0);
 
 // The parts of tracklet_labels, for takes labeled frame batch by frame batch.
 // Sums (n_tracklets, L + 1) of f(c) over each tracklet's members: c^q (q > 0) or
@@ -71,10 +77,11 @@ std::vector<double> tracklet_score_sums(const int64_t* ids, int64_t P, const flo
 // label order; max_candidates > 0 keeps only that many of the best.
 void label_candidates(const double* sums, int64_t n_tracklets, int64_t L1, double q, std::vector<int64_t>& cand_ptr,
                       std::vector<int32_t>& cand_label, std::vector<float>& cand_score, int64_t max_candidates = 0);
-// Conflicts resolved over the take as in tracklet_labels, from the candidates.
+// Conflicts resolved over the take as in tracklet_labels, from the candidates
+// (q: the order their scores were pooled with, for the share's root).
 void labels_from_candidates(const int64_t* ids, int64_t P, const int64_t* offsets, int64_t T, int64_t n_tracklets,
                             const int64_t* cand_ptr, const int32_t* cand_label, const float* cand_score, int64_t L,
                             int32_t* point_labels, std::vector<int32_t>& labels_per_tracklet,
-                            bool split_conflicts = false);
+                            bool split_conflicts = false, double share_prior = -1.0, double q = 0.0);
 
 }  // namespace romo

@@ -194,22 +194,25 @@ def label_candidates(sums: numpy.typing.ArrayLike, q: typing.SupportsFloat | typ
         labels / (C,) float32 scores in label order: tracklet t's candidates are
         [ptr[t], ptr[t+1]).
     """
-def labels_from_candidates(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, ptr: numpy.typing.ArrayLike, labels: numpy.typing.ArrayLike, scores: numpy.typing.ArrayLike, n_labels: typing.SupportsInt | typing.SupportsIndex, split_conflicts: bool = False) -> tuple[numpy.ndarray, numpy.ndarray]:
+def labels_from_candidates(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, ptr: numpy.typing.ArrayLike, labels: numpy.typing.ArrayLike, scores: numpy.typing.ArrayLike, n_labels: typing.SupportsInt | typing.SupportsIndex, split_conflicts: bool = False, share_prior: typing.SupportsFloat | typing.SupportsIndex | None = None, q: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> tuple[numpy.ndarray, numpy.ndarray]:
     """
     tracklet_labels from each tracklet's candidate labels (label_candidates).
     
     Tracklets are visited in descending order of their best candidate's score
     (ties by id); each takes its best candidate (ties: lower label) still free in
     every frame it spans, else it is a ghost (-1); with split_conflicts, per
-    member as in tracklet_labels. So tracklet_labels(ids, offsets, c, q, s) equals
-    labels_from_candidates(ids, offsets, *label_candidates(
-    tracklet_score_sums(ids, c, q, n), q), n_labels = L, split_conflicts = s).
+    member as in tracklet_labels, and with share_prior in the order of the shares
+    (tracklet_labels; q: the order the scores were pooled with). So
+    tracklet_labels(ids, offsets, c, q, s, a) equals labels_from_candidates(ids,
+    offsets, *label_candidates(tracklet_score_sums(ids, c, q, n), q), n_labels = L,
+    split_conflicts = s, share_prior = a, q = q).
     
     Args:
         ids: (P,) int tracklet id per point (-1: none); offsets: (T + 1,) frame offsets.
         ptr, labels, scores: the candidates as label_candidates gives them, a row per id.
         n_labels: L, the number of real labels.
         split_conflicts: resolve conflicts per member rather than per tracklet.
+        share_prior: members, >= 0, or None; q: >= 0 (as in tracklet_labels).
     
     Returns:
         (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.
@@ -311,7 +314,7 @@ def tracklet_edges(points: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLi
         (later, earlier, weight): (E,) int64 point indices (later > earlier, in
         an earlier frame) and (E,) float32 weights, sorted by (later, earlier).
     """
-def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, confidences: numpy.typing.ArrayLike, q: typing.SupportsFloat | typing.SupportsIndex = 1.0, split_conflicts: bool = False) -> tuple[numpy.ndarray, numpy.ndarray]:
+def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike, confidences: numpy.typing.ArrayLike, q: typing.SupportsFloat | typing.SupportsIndex = 1.0, split_conflicts: bool = False, share_prior: typing.SupportsFloat | typing.SupportsIndex | None = None) -> tuple[numpy.ndarray, numpy.ndarray]:
     """
     Tracklet labels from L-q pooled confidences (RoMo Sec. 3.2, Eq. 3).
     
@@ -324,6 +327,11 @@ def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike
     ghost (-1). split_conflicts: each candidate in turn, best first, goes instead
     to the members still unlabeled whose frame has it free (a conflict in some
     frames costs those frames only; the rest of the members may be ghosts).
+    share_prior: visit the tracklets in descending order of their best score's
+    share of their n members instead, best / (n + share_prior)^(1/q) (for q = 0,
+    best / (n + share_prior): the share of the votes, as if share_prior more
+    members voted for nothing), so that a long tracklet does not win a conflict
+    by its length alone.
     
     Args:
         ids: (P,) int tracklet id per point (-1: none), from build_tracklets.
@@ -332,6 +340,7 @@ def tracklet_labels(ids: numpy.typing.ArrayLike, offsets: numpy.typing.ArrayLike
             (the rows of exp(sinkhorn_log(...))).
         q: the norm's order, q >= 0.
         split_conflicts: resolve conflicts per member rather than per tracklet.
+        share_prior: members, >= 0, or None (order by the score itself).
     
     Returns:
         (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts

@@ -208,9 +208,10 @@ def cluster_tracklets_ref(later, earlier, weight, offsets, window, valid, fixed_
     return ids
 
 
-def tracklet_labels_ref(ids, offsets, conf, q, split_conflicts=False):
+def tracklet_labels_ref(ids, offsets, conf, q, split_conflicts=False, share_prior=None):
     """L-q pooled labels with the kernel's conflict rule, written with sorts and a set
-    (split_conflicts: each label in turn to the members whose frame has it free)."""
+    (split_conflicts: each label in turn to the members whose frame has it free;
+    share_prior: tracklets ranked by best / (n + share_prior)^(1/q), 1/q read as 1 at q = 0)."""
     conf = np.asarray(conf, np.float64)
     L = conf.shape[1] - 1
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
@@ -227,6 +228,9 @@ def tracklet_labels_ref(ids, offsets, conf, q, split_conflicts=False):
             scores[t] = (c**q).sum(0) ** (1.0 / q)
     scores = scores.astype(np.float32)
     best = scores[:, :L].max(1) if L else np.zeros(n_tr)
+    if share_prior is not None:
+        n = np.array([len(g) for g in groups], np.float64) + share_prior
+        best = np.where(best > 0, best.astype(np.float64) / n ** (1.0 if q in (0, 1) else 1.0 / q), best)
     taken = set()
     labels = np.full(n_tr, -1, np.int32)
     point = np.full(len(ids), -1, np.int32)

@@ -74,6 +74,15 @@ def test_window_growth_is_spread_over_the_window():
         TrackletConfig(window_growth=-1.0)
 
 
+def test_share_prior_is_set_in_seconds():
+    cfg = TrackletConfig(share_prior_s=0.125)
+    assert cfg.share_prior(120.0) == 15.0 and cfg.share_prior(240.0) == 30.0
+    assert TrackletConfig(share_prior_s=None).share_prior(120.0) is None
+    for bad in (-0.1, np.nan, np.inf):
+        with pytest.raises(ValueError, match="share_prior_s"):
+            TrackletConfig(share_prior_s=bad)
+
+
 @pytest.mark.parametrize("with_features", [False, True])
 def test_clustering_matches_reference(rng, with_features):
     pts, off, truth = moving_markers(60, 15, rng, n_ghosts=4, drop=0.15, speed=0.02)
@@ -130,17 +139,18 @@ def test_float64_points_are_accepted(rng):
     np.testing.assert_array_equal(build_tracklets(pts, off), build_tracklets(pts.astype(np.float32), off))
 
 
+@pytest.mark.parametrize("share_prior", [None, 0.0, 6.0])
 @pytest.mark.parametrize("split", [False, True])
 @pytest.mark.parametrize("q", [0.0, 1.0, 2.0, 0.5])
-def test_labels_match_reference(rng, q, split):
+def test_labels_match_reference(rng, q, split, share_prior):
     pts, off, truth = moving_markers(50, 12, rng, n_ghosts=3, drop=0.1, speed=0.005)
     ids = build_tracklets(pts, off, **PARAMS)
     L = 12
     logits = rng.normal(size=(len(pts), L + 1))
     logits[np.arange(len(pts)), np.where(truth >= 0, truth, L)] += 2.0
     conf = (np.exp(logits) / np.exp(logits).sum(1, keepdims=True)).astype(np.float32)
-    point, per_tracklet = tracklet_labels(ids, off, conf, q, split)
-    ref_point, ref_tracklet = tracklet_labels_ref(ids, off, conf, q, split)
+    point, per_tracklet = tracklet_labels(ids, off, conf, q, split, share_prior)
+    ref_point, ref_tracklet = tracklet_labels_ref(ids, off, conf, q, split, share_prior)
     np.testing.assert_array_equal(per_tracklet, ref_tracklet)
     np.testing.assert_array_equal(point, ref_point)
     frame = np.repeat(np.arange(len(off) - 1), np.diff(off))
@@ -150,7 +160,8 @@ def test_labels_match_reference(rng, q, split):
         assert (f, lab) not in pairs  # no two points of a frame share a real label
         pairs.add((f, lab))
     per_point = np.where(conf.argmax(1) == L, -1, conf.argmax(1))
-    assert (point == truth).mean() > max(0.9, (per_point == truth).mean() + 0.1)  # pooling pays
+    if share_prior != 0:  # at 0 a one-point tracklet's share is 1: it ranks first, right or wrong
+        assert (point == truth).mean() > max(0.9, (per_point == truth).mean() + 0.1)  # pooling pays
 
 
 def test_conflict_goes_to_the_stronger_tracklet():
@@ -182,6 +193,27 @@ def test_split_conflicts_cost_only_the_frames_in_conflict():
     conf[2:] = [0.6, 0.1, 0.3]
     point, _ = tracklet_labels(ids, off, conf, 1.0, split_conflicts=True)
     np.testing.assert_array_equal(point, [0, 0, -1, 0, 0])
+
+
+def test_a_long_tracklet_does_not_win_by_its_length_alone():
+    # Tracklet 0 spans frames 0-9 and votes 6 times for label 0, 4 times for label 1;
+    # tracklet 1 spans frames 0-3 beside it and votes 4 times for label 0, never for 1.
+    votes_0, votes_1 = [0.8, 0.1, 0.1], [0.1, 0.8, 0.1]
+    rows, ids, counts = [], [], []
+    for f in range(10):
+        rows.append(votes_0 if f < 6 else votes_1)
+        ids.append(0)
+        if f < 4:
+            rows.append(votes_0)
+            ids.append(1)
+        counts.append(2 if f < 4 else 1)
+    off, conf, ids = np.r_[0, np.cumsum(counts)], np.array(rows, np.float32), np.array(ids)
+    # By votes (6 > 4) tracklet 0 takes label 0 and tracklet 1, with no other candidate, is a ghost.
+    np.testing.assert_array_equal(tracklet_labels(ids, off, conf, 0.0)[1], [0, -1])
+    # By share (4 / (4 + 2) > 6 / (10 + 2)) tracklet 1 keeps label 0 and tracklet 0 takes label 1.
+    np.testing.assert_array_equal(tracklet_labels(ids, off, conf, 0.0, share_prior=2.0)[1], [1, 0])
+    # A prior that outweighs the short tracklet's certainty gives the votes' order back.
+    np.testing.assert_array_equal(tracklet_labels(ids, off, conf, 0.0, share_prior=100.0)[1], [0, -1])
 
 
 def test_voting_ignores_confidence_size():
@@ -345,6 +377,9 @@ def test_candidates_give_the_same_labels(rng, q, split):
     np.testing.assert_allclose(scores, np.concatenate([root[t, w] for t, w in enumerate(want)]), rtol=1e-6)
     for got, want in zip(labels_from_candidates(ids, off, ptr, labels, scores, 8, split), whole):
         np.testing.assert_array_equal(got, want)
+    shared = tracklet_labels(ids, off, conf, q, split, share_prior=4.0)
+    for got, want in zip(labels_from_candidates(ids, off, ptr, labels, scores, 8, split, 4.0, q), shared):
+        np.testing.assert_array_equal(got, want)
     # At most 2 kept: each tracklet's 2 best, in label order.
     ptr2, labels2, scores2 = label_candidates(sums, q, max_candidates=2)
     np.testing.assert_array_equal(np.diff(ptr2), np.minimum(np.diff(ptr), 2))
@@ -361,14 +396,14 @@ def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q, split):
     ids = build_tracklets(pts, off, **PARAMS)
     conf = rng.dirichlet(np.ones(9) * 0.3, len(pts)).astype(np.float32)
     frame = np.repeat(np.arange(90), np.diff(off))
-    pool = ScorePool(9, q, split_conflicts=split)
+    pool = ScorePool(9, q, split_conflicts=split, share_prior=5.0)
     for t0 in range(0, 90, 20):
         a, b = off[t0], off[min(90, t0 + 20)]
         pool.add(ids[a:b], conf[a:b])
         recent = ids[(frame >= t0 + 20 - PARAMS["window"]) & (frame < t0 + 20)]
         pool.close_all_but(recent)
         assert len(pool.open_ids) <= len(np.unique(recent))
-    np.testing.assert_array_equal(pool.labels(ids, off), tracklet_labels(ids, off, conf, q, split)[0])
+    np.testing.assert_array_equal(pool.labels(ids, off), tracklet_labels(ids, off, conf, q, split, 5.0)[0])
     assert (ids[np.diff(np.r_[-1, ids]) != 0] >= 0).all()
 
 
@@ -382,6 +417,9 @@ def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q, split):
     (lambda: labels_from_candidates([0, 3], [0, 2], [0, 0, 0], [], [], 2), "a row per tracklet"),
     (lambda: labels_from_candidates([0, 1], [0, 2], [0, 1, 1], [5], [1.0], 2), "n_labels"),
     (lambda: labels_from_candidates([0, 1], [0, 2], [0, 2, 1], [0], [1.0], 2), "ptr"),
+    (lambda: labels_from_candidates([0, 1], [0, 2], [0, 1, 1], [0], [1.0], 2, False, -1.0), "share_prior"),
+    (lambda: labels_from_candidates([0, 1], [0, 2], [0, 1, 1], [0], [1.0], 2, False, 1.0, -2.0), "q: expected"),
+    (lambda: tracklet_labels([0, 1], [0, 2], np.ones((2, 3), np.float32) / 3, 0.0, False, float("nan")), "share_prior"),
 ])
 def test_batch_by_batch_kernels_reject_bad_input(call, match):
     with pytest.raises(ValueError, match=match):

@@ -1,5 +1,7 @@
 #include <algorithm>
+#include <cmath>
 #include <limits>
+#include <optional>
 
 #include "arrays.h"
 #include "tracklets.h"
@@ -127,6 +129,14 @@ py::array_t<float, py::array::c_style> check_confidences(const ArrayLike& conf_i
 
 void check_q(double q) {
   if (!(q >= 0) || !std::isfinite(q)) fail("q: expected a finite q >= 0, got " + std::to_string(q));
+}
+
+// None -> -1 (order by score); otherwise a finite number of members >= 0.
+double check_share_prior(const std::optional<double>& prior) {
+  if (!prior) return -1.0;
+  if (!(std::isfinite(*prior) && *prior >= 0))
+    fail("share_prior: expected None or a finite number of members >= 0, got " + std::to_string(*prior));
+  return *prior;
 }
 
 py::array_t<int64_t, py::array::c_style> check_offsets_for(const ArrayLike& offsets, py::ssize_t P) {
@@ -267,7 +277,7 @@ Returns:
   m.def(
       "tracklet_labels",
       [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& conf_in, double q,
-         bool split_conflicts) -> Pair {
+         bool split_conflicts, std::optional<double> share_prior) -> Pair {
         const auto ids = check_ids(ids_in);
         const py::ssize_t P = ids.shape(0);
         const auto conf = check_confidences(conf_in, P);
@@ -278,19 +288,20 @@ Returns:
         const float* c = conf.data();
         const int64_t* id = ids.data();
         check_tracklet_ids(ids, off.data(), T, "ids");  // at most one point per frame, as build_tracklets makes them
+        const double prior = check_share_prior(share_prior);
         auto point_labels = empty<int32_t>({P});
         std::vector<int32_t> per_tracklet;
         int32_t* out = point_labels.mutable_data();
         {
           py::gil_scoped_release release;
-          tracklet_labels(id, P, off.data(), T, c, L1, q, out, per_tracklet, split_conflicts);
+          tracklet_labels(id, P, off.data(), T, c, L1, q, out, per_tracklet, split_conflicts, prior);
         }
         auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
         std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
         return Pair(point_labels, tl);
       },
       py::arg("ids"), py::arg("offsets"), py::arg("confidences"), py::arg("q") = 1.0,
-      py::arg("split_conflicts") = false,
+      py::arg("split_conflicts") = false, py::arg("share_prior") = py::none(),
       R"doc(Tracklet labels from L-q pooled confidences (RoMo Sec. 3.2, Eq. 3).
 
 score_l = (sum_m c_ml^q)^(1/q) over the tracklet's members for q > 0 (q = 1:
@@ -302,6 +313,11 @@ so no two points of one frame share a real label; with none left it is a
 ghost (-1). split_conflicts: each candidate in turn, best first, goes instead
 to the members still unlabeled whose frame has it free (a conflict in some
 frames costs those frames only; the rest of the members may be ghosts).
+share_prior: visit the tracklets in descending order of their best score's
+share of their n members instead, best / (n + share_prior)^(1/q) (for q = 0,
+best / (n + share_prior): the share of the votes, as if share_prior more
+members voted for nothing), so that a long tracklet does not win a conflict
+by its length alone.
 
 Args:
     ids: (P,) int tracklet id per point (-1: none), from build_tracklets.
@@ -310,6 +326,7 @@ Args:
         (the rows of exp(sinkhorn_log(...))).
     q: the norm's order, q >= 0.
     split_conflicts: resolve conflicts per member rather than per tracklet.
+    share_prior: members, >= 0, or None (order by the score itself).
 
 Returns:
     (point_labels, tracklet_labels): (P,) int32 label per point and (n_tracklets,) int32, -1 for ghosts
@@ -399,7 +416,8 @@ Returns:
   m.def(
       "labels_from_candidates",
       [](const ArrayLike& ids_in, const ArrayLike& offsets, const ArrayLike& ptr_in, const ArrayLike& label_in,
-         const ArrayLike& score_in, int64_t n_labels, bool split_conflicts) -> Pair {
+         const ArrayLike& score_in, int64_t n_labels, bool split_conflicts, std::optional<double> share_prior,
+         double q) -> Pair {
         const auto ids = check_ids(ids_in);
         const py::ssize_t P = ids.shape(0);
         const auto off = check_offsets_for(offsets, P);
@@ -428,33 +446,38 @@ Returns:
           if (!std::isfinite(score.data()[c])) fail("scores: expected finite values");
           label[c] = static_cast<int32_t>(l);
         }
+        const double prior = check_share_prior(share_prior);
+        check_q(q);
         auto point_labels = empty<int32_t>({P});
         std::vector<int32_t> per_tracklet;
         {
           py::gil_scoped_release release;
           labels_from_candidates(ids.data(), P, off.data(), T, n_tr, pp, label.data(), score.data(), n_labels,
-                                 point_labels.mutable_data(), per_tracklet, split_conflicts);
+                                 point_labels.mutable_data(), per_tracklet, split_conflicts, prior, q);
         }
         auto tl = empty<int32_t>({static_cast<py::ssize_t>(per_tracklet.size())});
         std::copy(per_tracklet.begin(), per_tracklet.end(), tl.mutable_data());
         return Pair(point_labels, tl);
       },
       py::arg("ids"), py::arg("offsets"), py::arg("ptr"), py::arg("labels"), py::arg("scores"), py::arg("n_labels"),
-      py::arg("split_conflicts") = false,
+      py::arg("split_conflicts") = false, py::arg("share_prior") = py::none(), py::arg("q") = 0.0,
       R"doc(tracklet_labels from each tracklet's candidate labels (label_candidates).
 
 Tracklets are visited in descending order of their best candidate's score
 (ties by id); each takes its best candidate (ties: lower label) still free in
 every frame it spans, else it is a ghost (-1); with split_conflicts, per
-member as in tracklet_labels. So tracklet_labels(ids, offsets, c, q, s) equals
-labels_from_candidates(ids, offsets, *label_candidates(
-tracklet_score_sums(ids, c, q, n), q), n_labels = L, split_conflicts = s).
+member as in tracklet_labels, and with share_prior in the order of the shares
+(tracklet_labels; q: the order the scores were pooled with). So
+tracklet_labels(ids, offsets, c, q, s, a) equals labels_from_candidates(ids,
+offsets, *label_candidates(tracklet_score_sums(ids, c, q, n), q), n_labels = L,
+split_conflicts = s, share_prior = a, q = q).
 
 Args:
     ids: (P,) int tracklet id per point (-1: none); offsets: (T + 1,) frame offsets.
     ptr, labels, scores: the candidates as label_candidates gives them, a row per id.
     n_labels: L, the number of real labels.
     split_conflicts: resolve conflicts per member rather than per tracklet.
+    share_prior: members, >= 0, or None; q: >= 0 (as in tracklet_labels).
 
 Returns:
     (point_labels, tracklet_labels): (P,) int32 and (n_tracklets,) int32, -1 for ghosts.)doc");

@@ -34,6 +34,8 @@ ABLATIONS = {
     "one threshold over the edge window (no growth)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, window_growth=0.0)),
     "without the rigid check": dataclasses.replace(_FULL, rigid=None),
+    "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
+        _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, split_conflicts=False)),
     "with the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=True),

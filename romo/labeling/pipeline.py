@@ -625,7 +625,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     if stream is not None and followed and parts is not None:
         motion = PartMotion([np.nonzero(np.asarray(parts) == k)[0] for k in followed],
                             [config.tracklets.hand_match_radius if k > 0 else 0.0 for k in followed])
-    pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts)
+    pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts,
+                     share_prior=config.tracklets.share_prior(raw.rate))
     done = 0
     for t0, t1, c, f in batches:
         a, b = off[t0], off[t1]

@@ -77,6 +77,17 @@ class TrackletConfig:
         (W = 2). Positions only on the real 240 Hz captures (W = 4, 6 cm), purity
         KneeltoProne01 / PronetoRun01 fell / rose from 99.95 / 98.10 % to 98.91 / 98.81 %
         at 0.5, so `romo eval tracklets` keeps 0.
+    share_prior_s: the order in which tracklets take their labels (where two claim one
+        label in a frame, the first visited keeps it): descending share of their members'
+        votes for their best label (q = 0; for q > 0 the power mean of their
+        confidences), shrunk as if share_prior_s seconds more members had voted for
+        nothing (share_prior(rate) members; 15 at 120 Hz). None: descending best
+        score, the votes themselves (RoMo's order), by which a long tracklet that votes
+        40 % for a label outranks a short one that votes for it alone. With the ninth
+        default model, 16 training-split takes, body / hand F1: 98.89 / 94.00 by score;
+        by share with a prior of 0 / 5 / 10 / 15 / 20 / 30 / 60 frames 98.76 / 94.00,
+        99.00 / 94.40, 99.01 / 94.46, 99.02 / 94.46, 99.02 / 94.41, 98.98 / 94.40,
+        98.97 / 94.23; on 32 takes 98.89 / 93.16 by score, 98.94 / 93.73 at 15 frames.
 
     th_pos without any following (positions only) was measured on the labeled real
     captures of ../shared/data/c3d/raw at 240 Hz (`romo eval tracklets`, window 1/60 s,
@@ -97,12 +108,22 @@ class TrackletConfig:
     follow_body: bool = True
     hand_match_radius: float = 0.045
     window_growth: float = 0.5
+    share_prior_s: float | None = 0.125
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
                 and self.q >= 0 and self.hand_match_radius >= 0 and self.window_growth >= 0):
             raise ValueError("TrackletConfig: expected window_s, th_pos, th_pos_hand > 0 and th_fet, lam, q >= 0 "
                              f"and hand_match_radius, window_growth >= 0, got {self}")
+        if self.share_prior_s is not None and not (0 <= self.share_prior_s < np.inf):
+            raise ValueError(f"TrackletConfig.share_prior_s: expected None or >= 0 seconds, got {self.share_prior_s!r}")
+
+    def share_prior(self, rate: float) -> float | None:
+        """share_prior_s in members (frames) at `rate` Hz, as kernels.labels_from_candidates
+        takes it (None: tracklets ranked by their best score)."""
+        if not rate > 0:
+            raise ValueError(f"rate: expected > 0 Hz, got {rate}")
+        return None if self.share_prior_s is None else self.share_prior_s * rate
 
     def window(self, rate: float) -> int:
         """The edge window in frames at `rate` Hz."""
@@ -356,12 +377,16 @@ class ScorePool:
     whole take's confidences: exactly so, unless a tracklet finds all its kept
     candidates taken (it is then a ghost, where the whole take would give it its
     next best label). split_conflicts: conflicts resolved per member, as
-    kernels.tracklet_labels' split_conflicts (TrackletConfig.split_conflicts).
+    kernels.tracklet_labels' split_conflicts (TrackletConfig.split_conflicts);
+    share_prior: members, tracklets ranked by their score's share (as there;
+    TrackletConfig.share_prior), None: by the score.
     """
 
-    def __init__(self, n_columns: int, q: float, max_candidates: int = 8, split_conflicts: bool = False):
+    def __init__(self, n_columns: int, q: float, max_candidates: int = 8, split_conflicts: bool = False,
+                 share_prior: float | None = None):
         self.q = q
         self.split_conflicts = split_conflicts
+        self.share_prior = share_prior
         self.max_candidates = max_candidates
         self.n_labels = n_columns - 1
         self.open_ids = np.zeros(0, np.int64)  # sorted
@@ -406,4 +431,4 @@ class ScorePool:
         lab = np.concatenate(rows_label)[order] if rows_label else np.zeros(0, np.int32)
         sc = np.concatenate(rows_score)[order] if rows_score else np.zeros(0, np.float32)
         return kernels.labels_from_candidates(ids, offsets, np.cumsum(count), lab, sc, self.n_labels,
-                                              self.split_conflicts)[0]
+                                              self.split_conflicts, self.share_prior, self.q)[0]
