@@ -53,7 +53,11 @@ class LabelConfig:
     dustbin_weight: the dustbin's weight against the labels where points and tracklets
         take their labels: a label must score over dustbin_weight x the dustbin score
         (per point, or pooled over a tracklet); 1: as the networks give it. The reported
-        confidence of a ghost stays its dustbin confidence.
+        confidence of a ghost stays its dustbin confidence. With the tracklets ranked by
+        share (tenth release), 16 training-split takes, body / hand F1: 99.02 / 94.44 at
+        0.4, 99.02 / 94.46 at 0.5, 99.05 / 94.53 at 0.6, 99.06 / 94.54 at 0.7,
+        99.09 / 94.55 at 0.8, 99.09 / 94.54 at 1; 32 takes 98.94 / 93.71 at 0.5,
+        98.98 / 93.78 at 0.8 and at 1.
     resolve_sides: split the mass each point gives a wrist or hand-back pair (IWR/OWR,
         IHAND/OHAND) between its two labels by the thumb-side test on the fingers the
         hand nets found (romo.labeling.sides), before the tracklets. Off by default since
@@ -97,7 +101,7 @@ class LabelConfig:
     hand_min_confidence: float = 0.2
     hand_max_rms: float = 0.03
     resolve_sides: bool = False
-    dustbin_weight: float = 0.5
+    dustbin_weight: float = 0.8
     hand_steady_s: float = 0.125
     hand_steady_deg: float = 40.0
     body_steady_s: float = 0.25
