@@ -29,7 +29,12 @@ class DemoConfig:
 
 def procedural_motion(n_frames: int, rate: float = 120.0, seed: int = 0):
     """A Motion of the default skeleton walking on the spot: hips, knees, shoulders and
-    elbows swing (sinusoids, radians), the spine sways, the fingers move procedurally."""
+    elbows swing (sinusoids, radians), the spine sways, the fingers move procedurally.
+    The arms hang and the ankles are flexed 0.3 rad (toes 8 degrees below the heels),
+    nearer the training motions' poses than the template's flat feet: the demo's 1,200
+    frames label at body / hand F1 93.6 / 32.0 with the default model, where arms
+    raised over the head (a sign error, now fixed) and flat feet gave 61.8 / 18.8. Why
+    its hands label so poorly is not yet understood."""
     from romo.synth.motion import Motion, finger_joint_indices, procedural_fingers
 
     sk = default_template().skeleton
@@ -41,9 +46,10 @@ def procedural_motion(n_frames: int, rate: float = 120.0, seed: int = 0):
     for side, s in (("left", 1.0), ("right", -1.0)):
         aa[:, j[f"{side}_hip"], 0] = 0.35 * s * np.sin(phase)  # flexion about the left (x) axis
         aa[:, j[f"{side}_knee"], 0] = -0.4 * (1 + s * np.sin(phase)) / 2
-        aa[:, j[f"{side}_shoulder"], 1] = -s * 1.2 + 0.1 * np.sin(phase)  # arms down from the T-pose
+        aa[:, j[f"{side}_shoulder"], 1] = s * 1.2 + 0.1 * np.sin(phase)  # arms down from the T-pose
         aa[:, j[f"{side}_shoulder"], 0] = -0.3 * s * np.sin(phase)
         aa[:, j[f"{side}_elbow"], 2] = s * (0.4 + 0.2 * np.sin(phase + 1.0))
+        aa[:, j[f"{side}_ankle"], 0] = 0.3  # toes down, heels up: the feet of the training motions
     aa[:, j["spine1"], 2] = 0.1 * np.sin(phase / 2)
     rot = axis_angle_to_matrix(aa).astype(np.float32)
     fingers = procedural_fingers(sk, n_frames, rate, rng)

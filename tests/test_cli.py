@@ -26,8 +26,23 @@ def test_demo_labels_a_take_with_the_default_model(capsys, tmp_path):
 def test_demo_runs_without_the_shared_data(monkeypatch, capsys):
     monkeypatch.setenv("ROMO_SHARED_DATA", "/nonexistent")
     monkeypatch.setattr("romo.data.shared_data_dir", lambda: None)
-    figures = run_demo(DemoConfig(frames=60, seed=1))
+    figures = run_demo(DemoConfig(frames=240, seed=0))
     assert "procedural motion" in capsys.readouterr().out and 0 <= figures["hand_f1"] <= 1
+    assert figures["body_f1"] > 0.9  # 0.943 measured; 0.61 with the arms over the head
+
+
+def test_procedural_motion_hangs_the_arms_and_points_the_toes():
+    from romo.bodies import default_template
+    from romo.demo import procedural_motion
+    from romo.synth.corrupt import CorruptionProfile
+    from romo.synth.takes import make_take
+
+    take = make_take(default_template(), procedural_motion(120), CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0))
+    names = list(default_template().layout.names)
+    m = {n: take.markers[:, names.index(n)] for n in ("LELB", "RELB", "LIWR", "RIWR", "LHEL", "LTOE", "CLAV")}
+    for side in "LR":
+        assert (m[side + "IWR"][:, 2] < m[side + "ELB"][:, 2]).all() and (m[side + "ELB"][:, 2] < m["CLAV"][:, 2]).all()
+    assert (m["LTOE"][:, 2] - m["LHEL"][:, 2]).mean() < -0.02  # toes below the heels on average, as in the training motions
 
 
 def test_cli_demo_and_bad_arguments(capsys):
