@@ -277,6 +277,18 @@ def test_raw_takes_reject_what_is_not_a_cloud():
             RawTake(points, offsets, rate)
 
 
+def test_points_not_in_metres_are_refused():
+    take = still_take(frames=10)
+    model = LabelingModel.untrained(sizes={n: (8, 1) for n in LabelingModel.NETS})
+    with pytest.raises(ValueError, match="romo expects metres"):
+        label_take(RawTake(take.points * 1000.0, take.offsets, take.rate), model)  # millimetres
+    # A ghost 80 m away in a few frames is not a change of units: the median frame decides.
+    far = take.points.copy()
+    far[take.offsets[:3]] = [80.0, 0.0, 0.0]
+    out = label_take(RawTake(far, take.offsets, take.rate), model, LabelConfig(batch_frames=4))
+    assert out.point_labels.shape == (len(far),)
+
+
 def test_empty_frames_and_an_empty_take():
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS})
     take = still_take(frames=6)

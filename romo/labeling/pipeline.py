@@ -548,11 +548,31 @@ def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.nd
     return conf, (np.zeros((P, 1), np.float32) if feats is None else feats)
 
 
+MAX_FRAME_EXTENT = 50.0  # metres: no capture volume is this large; millimetres or centimetres are
+
+
+def check_metres(raw: RawTake) -> None:
+    """ValueError when the take's frames span more than MAX_FRAME_EXTENT (the median over
+    its frames of two or more points of each frame's largest extent along an axis):
+    its points are not in metres."""
+    counts = np.diff(raw.offsets)
+    starts = raw.offsets[:-1][counts > 0]
+    if not len(starts):
+        return
+    extent = np.maximum.reduceat(raw.points, starts) - np.minimum.reduceat(raw.points, starts)
+    extent = extent[counts[counts > 0] > 1]
+    if len(extent) and (spread := float(np.median(extent.max(1)))) > MAX_FRAME_EXTENT:
+        raise ValueError(f"points: a frame spans {spread:.4g} units (median over frames), more than any capture "
+                         f"volume in metres ({MAX_FRAME_EXTENT:g} m): romo expects metres (millimetres divide by 1000)")
+
+
 def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) -> LabeledTake:
-    """Labels a raw take (points in metres, any frame rate) with a LabelingModel (None: the
+    """Labels a raw take (points in metres, any frame rate; frames spanning more than
+    MAX_FRAME_EXTENT are refused, check_metres) with a LabelingModel (None: the
     default model shipped with romo); see the module docstring for the stages. Memory
     stays bounded on long takes: the networks' confidences and features live for one
     batch of config.batch_frames frames (label_batches)."""
+    check_metres(raw)
     if model is None:
         from romo.labeling.model import load_model
 
