@@ -229,6 +229,35 @@ def test_batches_side_by_side_give_the_labels_of_one_at_a_time():
         assert torch.get_num_threads() == before
 
 
+def test_takes_labeled_at_once_from_several_threads_restore_torch_threads():
+    import concurrent.futures
+
+    take = still_take(frames=40)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
+    before = torch.get_num_threads()
+    one = label_take(raw, model, LabelConfig(batch_frames=5, workers=1)).point_labels
+    with concurrent.futures.ThreadPoolExecutor(3) as pool:
+        outs = list(pool.map(lambda _: label_take(raw, model, LabelConfig(batch_frames=5, workers=2)).point_labels,
+                             range(4)))
+    assert torch.get_num_threads() == before
+    for out in outs:
+        np.testing.assert_array_equal(out, one)
+    # The order that a save-and-restore per call gets wrong: A starts, B starts, A ends, B ends.
+    from romo.labeling.pipeline import network_batches
+
+    cfg = LabelConfig(batch_frames=5, workers=2)
+    a = network_batches(model, raw, cfg)
+    next(a)
+    b = network_batches(model, raw, cfg)
+    next(b)
+    assert torch.get_num_threads() == 1
+    list(a)
+    assert torch.get_num_threads() == 1  # B still runs
+    list(b)
+    assert torch.get_num_threads() == before
+
+
 def test_threaded_network_batches_come_in_order_and_clean_up():
     from romo.labeling.pipeline import network_batches
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import contextlib
+import threading
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -491,31 +492,62 @@ def network_batches(model, raw: RawTake, config: LabelConfig):
     consumer (memory stays bounded): the networks' operations on ~80 points are too
     small to keep two threads busy, whole batches side by side are not. torch's thread
     count (process-wide) is 1 from the first batch until the generator is exhausted or
-    closed (contextlib.closing, as label_take does), then restored."""
-    import torch
-
-    workers = torch.get_num_threads() if config.workers is None else config.workers
+    closed (contextlib.closing, as label_take does), then restored; takes labeled at
+    once from several threads restore it when the last one ends."""
+    workers = _user_torch_threads() if config.workers is None else config.workers
     starts = range(0, raw.n_frames, config.batch_frames)
     if workers <= 1 or len(starts) <= 1:
         for t0 in starts:
             yield _network_batch(model, raw, config, t0)
         return
-    before = torch.get_num_threads()
     pool = concurrent.futures.ThreadPoolExecutor(workers, initializer=kernels.set_num_threads, initargs=(1,))
     pending = collections.deque()
     try:
-        torch.set_num_threads(1)
-        for t0 in starts:
-            pending.append(pool.submit(_network_batch, model, raw, config, t0))
-            if len(pending) > workers:
+        with _single_threaded_torch():
+            for t0 in starts:
+                pending.append(pool.submit(_network_batch, model, raw, config, t0))
+                if len(pending) > workers:
+                    yield pending.popleft().result()
+            while pending:
                 yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
     finally:
         for future in pending:  # the consumer stopped early or a batch failed
             future.cancel()
         pool.shutdown(wait=True)
-        torch.set_num_threads(before)
+
+
+# torch's thread count is process-wide: takes labeled at once from several threads share
+# one single-threaded stretch, which the first to start opens and the last to end closes.
+_TORCH_THREADS_LOCK = threading.Lock()
+_torch_threads_users = 0
+_torch_threads_before = 1
+
+
+def _user_torch_threads() -> int:
+    """torch's thread count as the user set it (not the 1 of a labeling under way)."""
+    import torch
+
+    with _TORCH_THREADS_LOCK:
+        return _torch_threads_before if _torch_threads_users else torch.get_num_threads()
+
+
+@contextlib.contextmanager
+def _single_threaded_torch():
+    global _torch_threads_users, _torch_threads_before
+    import torch
+
+    with _TORCH_THREADS_LOCK:
+        if _torch_threads_users == 0:
+            _torch_threads_before = torch.get_num_threads()
+            torch.set_num_threads(1)
+        _torch_threads_users += 1
+    try:
+        yield
+    finally:
+        with _TORCH_THREADS_LOCK:
+            _torch_threads_users -= 1
+            if _torch_threads_users == 0:
+                torch.set_num_threads(_torch_threads_before)
 
 
 def _network_batch(model, raw: RawTake, config: LabelConfig, t0: int):
