@@ -114,7 +114,7 @@ def _label_config(args: argparse.Namespace):
         tracklets = dataclasses.replace(tracklets, follow_body=False, follow_hands=False)
     return dataclasses.replace(config, use_tracklets=not args.single_frame, use_features=not args.no_features,
                                batch_frames=args.batch_frames, tracklets=tracklets,
-                               rigid=None if args.no_rigid else config.rigid)
+                               rigid=None if args.no_rigid else config.rigid, workers=args.workers)
 
 
 def _label(args: argparse.Namespace) -> int:
@@ -276,6 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     lab.add_argument("--batch-frames", type=int, default=LabelConfig.batch_frames,
                      help=f"frames per network batch (default {LabelConfig.batch_frames})")
+    lab.add_argument("--workers", type=int, default=None,
+                     help="network batches run side by side, single-threaded each (default: torch's thread count; "
+                          "1 when several processes label at once)")
     lab.set_defaults(func=_label)
 
     bun = sub.add_parser("bundle", help="bundle `romo train` checkpoints into one labeling model file")

@@ -373,7 +373,8 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_p
     assert main(["label", str(src), "-o", str(tmp_path / "x.c3d"), "--model", str(tmp_path / "none.pt")]) == 1
     assert "no such labeling model" in capsys.readouterr().err
     # the ablations' options
-    for options in (["--single-frame"], ["--no-features", "--q", "1", "--no-follow", "--batch-frames", "64", "--no-rigid"]):
+    for options in (["--single-frame"], ["--no-features", "--q", "1", "--no-follow", "--batch-frames", "64", "--no-rigid"],
+                    ["--workers", "1"]):
         out = tmp_path / "ablation.c3d"
         assert main(["label", str(src), "-o", str(out), "--model", str(tiny_model_file)] + options) == 0
         assert read_c3d(out).n_frames == read_c3d(src).n_frames
@@ -381,7 +382,9 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_p
 
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--no-rigid"])).rigid is None
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d"])).rigid is not None
-    for bad, message in ((["--q", "-1"], "q >= 0"), (["--batch-frames", "0"], "batch_frames")):
+    assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--workers", "3"])).workers == 3
+    for bad, message in ((["--q", "-1"], "q >= 0"), (["--batch-frames", "0"], "batch_frames"),
+                         (["--workers", "0"], "LabelConfig.workers")):
         assert main(["label", str(src), "-o", str(tmp_path / "y.c3d"), "--model", str(tiny_model_file)] + bad) == 1
         assert message in capsys.readouterr().err and not (tmp_path / "y.c3d").exists()
 
