@@ -71,8 +71,8 @@ void write_sorted_row(const T* best_d, const int64_t* best_i, int64_t kk, int64_
 }
 
 // Frames up to this many points are searched by brute force, larger ones with a k-d
-// tree per frame. Measured at k = 16 on one thread: brute force 1.2x faster at 128
-// points, as fast at 160, 1.3x slower at 256.
+// tree per frame. Measured at k = 16 on one thread (random points): brute force 1.2x
+// faster at 128 points, 1.1x at 160, 1.3x slower at 256.
 constexpr int64_t kBruteForceMax = 160;
 
 template <class T>

@@ -438,7 +438,7 @@ def test_label_config_rejects_bad_values():
                 {"hand_steady_s": -0.1}, {"hand_steady_s": float("inf")}, {"hand_steady_deg": 181.0},
                 {"body_steady_s": -1.0}, {"body_steady_deg": -1.0}, {"dustbin_weight": 0.0},
                 {"dustbin_weight": float("nan")}, {"hand_wrist_weight": 1.5}, {"hand_wrist_weight": float("nan")},
-                {"refine_min_confidence": 2.0}, {"workers": 0}, {"workers": 1.5}):
+                {"refine_min_confidence": 2.0}, {"workers": 0}, {"workers": 1.5}, {"workers": True}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)
 

@@ -138,7 +138,8 @@ class LabelConfig:
         for name, (value, expected, ok) in checks.items():
             if not ok:
                 raise ValueError(f"LabelConfig.{name}: expected {expected}, got {value!r}")
-        if self.workers is not None and not (isinstance(self.workers, (int, np.integer)) and self.workers >= 1):
+        if self.workers is not None and not (isinstance(self.workers, (int, np.integer)) and not isinstance(self.workers, bool)
+                                             and self.workers >= 1):
             raise ValueError(f"LabelConfig.workers: expected an int >= 1 or None, got {self.workers!r}")
         if self.rigid is not None and not isinstance(self.rigid, RigidCheck):
             raise ValueError(f"LabelConfig.rigid: expected a RigidCheck or None, got {self.rigid!r}")
@@ -533,6 +534,7 @@ def _user_torch_threads() -> int:
 
 @contextlib.contextmanager
 def _single_threaded_torch():
+    """torch single-threaded inside; the user's thread count back when the last user leaves."""
     global _torch_threads_users, _torch_threads_before
     import torch
 
@@ -580,7 +582,7 @@ def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.nd
     return conf, (np.zeros((P, 1), np.float32) if feats is None else feats)
 
 
-MAX_FRAME_EXTENT = 50.0  # metres: no capture volume is this large; millimetres or centimetres are
+MAX_FRAME_EXTENT = 50.0  # metres: more than any capture volume, less than a body in millimetres or centimetres
 
 
 def check_metres(raw: RawTake) -> None:
