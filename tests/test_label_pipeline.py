@@ -216,10 +216,15 @@ def test_untrained_models_keep_the_output_contract(staged, wrist_labels, tmp_pat
     np.testing.assert_array_equal(again.point_labels, label_take(raw, model, LabelConfig(batch_frames=7)).point_labels)
 
 
-def test_batches_side_by_side_give_the_labels_of_one_at_a_time():
-    take = still_take(frames=40)
-    raw = RawTake(take.points, take.offsets, take.rate)
+def _still_raw_and_tiny_model(frames):
+    """A still take's raw cloud and an untrained staged model with a hand aligner, 16 x 1 nets."""
+    take = still_take(frames=frames)
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
+    return RawTake(take.points, take.offsets, take.rate), model
+
+
+def test_batches_side_by_side_give_the_labels_of_one_at_a_time():
+    raw, model = _still_raw_and_tiny_model(40)
     before = torch.get_num_threads()
     one = label_take(raw, model, LabelConfig(batch_frames=6, workers=1))
     for workers in (2, 3):
@@ -232,9 +237,7 @@ def test_batches_side_by_side_give_the_labels_of_one_at_a_time():
 def test_takes_labeled_at_once_from_several_threads_restore_torch_threads():
     import concurrent.futures
 
-    take = still_take(frames=40)
-    raw = RawTake(take.points, take.offsets, take.rate)
-    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
+    raw, model = _still_raw_and_tiny_model(40)
     before = torch.get_num_threads()
     one = label_take(raw, model, LabelConfig(batch_frames=5, workers=1)).point_labels
     with concurrent.futures.ThreadPoolExecutor(3) as pool:
@@ -261,9 +264,7 @@ def test_takes_labeled_at_once_from_several_threads_restore_torch_threads():
 def test_threaded_network_batches_come_in_order_and_clean_up():
     from romo.labeling.pipeline import network_batches
 
-    take = still_take(frames=30)
-    raw = RawTake(take.points, take.offsets, take.rate)
-    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
+    raw, model = _still_raw_and_tiny_model(30)
     before = torch.get_num_threads()
     serial = list(network_batches(model, raw, LabelConfig(batch_frames=4, workers=1)))
     threaded = list(network_batches(model, raw, LabelConfig(batch_frames=4, workers=2)))
