@@ -388,22 +388,23 @@ def test_candidates_give_the_same_labels(rng, q, split):
         np.testing.assert_array_equal(labels2[ptr2[t]:ptr2[t + 1]], np.sort(mine))
 
 
+@pytest.mark.parametrize("share_prior", [None, 5.0])
 @pytest.mark.parametrize("split", [False, True])
 @pytest.mark.parametrize("q", [0.0, 1.0, 2.0])
-def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q, split):
+def test_score_pool_over_batches_gives_the_whole_take_labels(rng, q, split, share_prior):
     # The same tracklets pooled batch by batch, closed as they end, then resolved.
     pts, off, truth = moving_markers(90, 8, rng, n_ghosts=2, drop=0.1, speed=0.005)
     ids = build_tracklets(pts, off, **PARAMS)
     conf = rng.dirichlet(np.ones(9) * 0.3, len(pts)).astype(np.float32)
     frame = np.repeat(np.arange(90), np.diff(off))
-    pool = ScorePool(9, q, split_conflicts=split, share_prior=5.0)
+    pool = ScorePool(9, q, split_conflicts=split, share_prior=share_prior)
     for t0 in range(0, 90, 20):
         a, b = off[t0], off[min(90, t0 + 20)]
         pool.add(ids[a:b], conf[a:b])
         recent = ids[(frame >= t0 + 20 - PARAMS["window"]) & (frame < t0 + 20)]
         pool.close_all_but(recent)
         assert len(pool.open_ids) <= len(np.unique(recent))
-    np.testing.assert_array_equal(pool.labels(ids, off), tracklet_labels(ids, off, conf, q, split, 5.0)[0])
+    np.testing.assert_array_equal(pool.labels(ids, off), tracklet_labels(ids, off, conf, q, split, share_prior)[0])
     assert (ids[np.diff(np.r_[-1, ids]) != 0] >= 0).all()
 
 
