@@ -74,7 +74,8 @@ def _train(args: argparse.Namespace) -> int:
                              grad_clip=args.grad_clip, hand_placement=args.hand_placement, hand_frame=args.hand_frame,
                              hand_noise_deg=args.hand_noise_deg, init_from=args.init_from,
                              body_finger_share=args.body_finger_share, hand_wrist_share=args.hand_wrist_share,
-                             hand_ghost_share=args.hand_ghost_share, hand_wrist_labels=args.hand_wrist_labels)
+                             hand_ghost_share=args.hand_ghost_share, hand_wrist_labels=args.hand_wrist_labels,
+                             hand_takes=args.hand_takes, procedural_fingers=args.procedural_fingers)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -230,7 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
                        help="hand task: share of the ghosts near the hand kept in its clouds")
     train.add_argument("--hand-wrist-labels", action="store_true",
                        help="hand task: label the hand's wrist and hand-back markers too (4 more labels)")
-    train.add_argument("--init-from", help="start from this checkpoint's weights (same task and size): fine-tuning")
+    train.add_argument("--hand-takes", type=int, default=4,
+                       help="ManipNet takes per hand side that fingers are drawn from (the training split has 6)")
+    train.add_argument("--procedural-fingers", type=float, default=0.0,
+                       help="probability that a take's hand moves procedurally instead (romo.synth.motion.procedural_fingers)")
+    train.add_argument("--init-from", help="start from this checkpoint's weights (same task and size), or from the "
+                       "task's net of a labeling model such as romo/models/labeler_default.pt: fine-tuning")
     train.add_argument("--hand-frame", default="wrist", choices=["wrist", "own", "body"],
                        help="hand net: hand frames from the wrist markers, their rotation with each hand centred on itself (own: for a hand aligner), or the aligned body frame (see docs/labeling.md)")
     train.add_argument("--hand-placement", type=float, help="actors' hand-marker placement noise, metres (default: the template's)")

@@ -269,10 +269,12 @@ def procedural_fingers(skeleton: Skeleton, n_frames: int, rate: float, rng: np.r
 
 def random_full_body_motion(skeleton: Skeleton, bodies: list[Motion], hands: dict[str, list[Motion]],
                             rng: np.random.Generator, rate: float = 120.0, speed_range=(0.8, 1.25),
-                            mirror_p: float = 0.5) -> Motion:
+                            mirror_p: float = 0.5, procedural_share: float = 0.0) -> Motion:
     """One training motion: a random body take (mirrored with probability `mirror_p`, played at a
     random speed in `speed_range`, resampled to `rate`) with random hand takes for its fingers
-    (hands[side] lists retargeted hand motions; an empty list means procedural fingers)."""
+    (hands[side] lists retargeted hand motions; an empty list means procedural fingers).
+    procedural_share: the probability that a side with hand takes moves procedurally
+    all the same (drawn per side after the takes, so that 0 leaves the draws as they were)."""
     if not bodies:
         raise ValueError("random_full_body_motion: no body motions to draw from")
     body = bodies[int(rng.integers(len(bodies)))]
@@ -280,6 +282,8 @@ def random_full_body_motion(skeleton: Skeleton, bodies: list[Motion], hands: dic
         body = mirror(body, skeleton)
     body = resample(body, rate, float(rng.uniform(*speed_range)))
     picked = {s: (hands.get(s) or [None])[int(rng.integers(len(hands.get(s) or [None])))] for s in ("left", "right")}
+    if procedural_share > 0:
+        picked = {s: None if rng.random() < procedural_share else m for s, m in picked.items()}
     out = combine(body, skeleton, picked["left"], picked["right"], rng)
     missing = [s for s in ("left", "right") if picked[s] is None]
     if missing:

@@ -103,6 +103,8 @@ class LabelerTrainConfig:
     hand_wrist_share: float = 0.0
     hand_ghost_share: float = 0.5
     hand_wrist_labels: bool = False
+    hand_takes: int = 4
+    procedural_fingers: float = 0.0
     init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
@@ -116,7 +118,8 @@ class LabelerTrainConfig:
     seed: int = 0
 
     def __post_init__(self):
-        for name in ("steps", "batch_frames", "width", "depth", "k", "frames_per_take", "batches_per_take", "val_every", "val_frames", "checkpoint_every"):
+        for name in ("steps", "batch_frames", "width", "depth", "k", "frames_per_take", "batches_per_take", "val_every", "val_frames", "checkpoint_every",
+                     "hand_takes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected >= 1, got {getattr(self, name)}")
         if self.task not in TASKS:
@@ -129,7 +132,7 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         if not self.hand_noise_deg >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
-        for name in ("body_finger_share", "hand_wrist_share", "hand_ghost_share"):
+        for name in ("body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected a share in [0, 1], got {getattr(self, name)}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
@@ -144,7 +147,16 @@ class TakeSource:
     """Synthetic takes from the training (or held-out) motions of the shared data."""
 
     def __init__(self, data_dir: pathlib.Path, held_out: bool, max_bodies: int | None = None,
-                 hand_placement: float | None = None):
+                 hand_placement: float | None = None, hand_takes: int = 4, procedural_fingers: float = 0.0):
+        """hand_takes: how many ManipNet takes per hand side to draw fingers from (the
+        first of the split's, by name; the held-out split has 2, the training split 6);
+        procedural_fingers: the probability that a hand moves by
+        romo.synth.motion.procedural_fingers instead (per take and side)."""
+        if hand_takes < 1:
+            raise ValueError(f"TakeSource: hand_takes expected >= 1, got {hand_takes}")
+        if not 0 <= procedural_fingers <= 1:
+            raise ValueError(f"TakeSource: procedural_fingers expected a probability in [0, 1], got {procedural_fingers}")
+        self.procedural_fingers = procedural_fingers
         self.template = default_template()
         if hand_placement is not None:
             var = dataclasses.replace(self.template.variation, hand_placement=hand_placement)
@@ -160,7 +172,7 @@ class TakeSource:
             raise ValueError(f"no body motions found under {data_dir / 'motion' / 'bandai1'}")
         self.bodies = [retarget(read_bvh(p), sk, BANDAI_TO_SMPLH) for p in body_files]
         self.hands = {side: [retarget(read_bvh(p, unit="m"), sk, manipnet_map(side)) for p in chosen
-                             if p.parent.name == "manipnet_hands" and p.name.endswith(f"_{side}Hand.bvh")][:4]
+                             if p.parent.name == "manipnet_hands" and p.name.endswith(f"_{side}Hand.bvh")][:hand_takes]
                       for side in ("left", "right")}
         occ = data_dir / "occlusion"
         self.stats = OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
@@ -168,7 +180,8 @@ class TakeSource:
     def take(self, seed: int, profile, n_frames: int):
         """A SynthTake of at most n_frames from a random full-body motion, reproducible from seed."""
         rng = np.random.default_rng(seed)
-        motion = random_full_body_motion(self.template.skeleton, self.bodies, self.hands, rng)
+        motion = random_full_body_motion(self.template.skeleton, self.bodies, self.hands, rng,
+                                         procedural_share=self.procedural_fingers)
         if motion.n_frames > n_frames:
             start = int(rng.integers(0, motion.n_frames - n_frames + 1))
             motion = dataclasses.replace(motion, local_rot=motion.local_rot[start:start + n_frames],
@@ -232,6 +245,20 @@ def save_checkpoint(path: pathlib.Path, model, opt, schedule, step: int, cfg: La
     torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": schedule.state_dict(), "step": step,
                 "config": dataclasses.asdict(cfg), "metrics": metrics}, tmp)
     os.replace(tmp, path)
+
+
+def _init_checkpoint(path: str, task: str) -> dict:
+    """What init_from names, as a checkpoint {"config", "model", "step"}: a `romo train`
+    checkpoint as it is, or the task's net of a labeling model (`romo bundle`'s file,
+    such as romo/models/labeler_default.pt), so that a fine-tune can start from a
+    shipped release."""
+    init = torch.load(path, map_location="cpu", weights_only=False)
+    if isinstance(init, dict) and "nets" in init and "format" in init:
+        net = init["nets"].get(task)
+        if net is None:
+            raise ValueError(f"{path}: a labeling model without a {task!r} net (it has {sorted(init['nets'])})")
+        return {"config": net["config"], "model": net["state"], "step": net["config"].get("trained_steps")}
+    return init
 
 
 def saved_config(saved: dict) -> LabelerTrainConfig:
@@ -340,7 +367,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
         step, metrics = state["step"], state["metrics"]
         log(f"resumed from step {step}")
     elif cfg.init_from:
-        init = torch.load(cfg.init_from, map_location="cpu", weights_only=False)
+        init = _init_checkpoint(cfg.init_from, cfg.task)
         if init.get("config", {}).get("task") != cfg.task:
             raise ValueError(f"{cfg.init_from}: not a {cfg.task!r} checkpoint to start from")
         weights = dict(init["model"])
@@ -357,8 +384,9 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
             raise ValueError(f"{cfg.init_from}: its weights do not fit this network ({str(e).splitlines()[0]})") from None
         log(f"initialised from {cfg.init_from} (step {init.get('step')})")
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
-    source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement)
-    val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies, hand_placement=cfg.hand_placement)
+    fingers = dict(hand_takes=cfg.hand_takes, procedural_fingers=cfg.procedural_fingers)
+    source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement, **fingers)
+    val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies, hand_placement=cfg.hand_placement, **fingers)
     val_batch = _validation_batch(val_source, cfg)
     cache: dict = {}
     t0, start = time.perf_counter(), step
