@@ -151,10 +151,12 @@ def _eval_label(args: argparse.Namespace) -> int:
         raise ValueError("data not found: pass --data or set ROMO_SHARED_DATA")
     model = load_model(args.model)
     baseline = load_model(args.baseline) if args.baseline else None
-    template, by_profile = held_out_takes(data, args.profiles, args.takes, args.frames)
+    template, by_profile = held_out_takes(data, args.profiles, args.takes, args.frames,
+                                          procedural_fingers=args.procedural_fingers)
+    fingers = "" if args.procedural_fingers == 0 else f", procedural fingers with probability {args.procedural_fingers:g}"
     for profile, takes in by_profile.items():
         print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames "
-              f"({sum(len(t.points) for t in takes)} points)")
+              f"({sum(len(t.points) for t in takes)} points){fingers}")
         results = evaluate(model, takes, template.layout.parts, ABLATIONS)
         if baseline is not None:
             results.update(evaluate(baseline, takes, template.layout.parts, BASELINE))
@@ -265,6 +267,9 @@ def build_parser() -> argparse.ArgumentParser:
     evl.add_argument("--profiles", nargs="+", default=["production", "grab"])
     evl.add_argument("--takes", type=int, default=4)
     evl.add_argument("--frames", type=int, default=600)
+    evl.add_argument("--procedural-fingers", type=float, default=0.0,
+                     help="probability that a hand moves procedurally (open, fist, point, pinch) instead of by a "
+                          "held-out ManipNet grasp: labeling of finger motions beyond grasps")
     evl.set_defaults(func=_eval_label)
 
     lab = sub.add_parser("label", help="label a raw C3D capture (writes a labeled C3D)")

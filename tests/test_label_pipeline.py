@@ -403,6 +403,27 @@ def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_pat
                 "steady rotations", "SOMA-like"):
         assert row in out
     assert "body F1" in out and "hand F1" in out
+    assert main(["eval", "label", "--model", str(tiny_model_file), "--data", str(shared_data), "--profiles", "grab",
+                 "--takes", "1", "--frames", "40", "--procedural-fingers", "1"]) == 0
+    assert "procedural fingers with probability 1" in capsys.readouterr().out
+    assert main(["eval", "label", "--model", str(tiny_model_file), "--data", str(shared_data), "--takes", "1",
+                 "--procedural-fingers", "2"]) == 1
+    assert "procedural_fingers expected a probability" in capsys.readouterr().err
+
+
+@pytest.mark.shared_data
+def test_held_out_takes_with_procedural_fingers(shared_data):
+    from romo.eval.label_eval import held_out_takes
+
+    template, grasps = held_out_takes(shared_data, ["production"], 2, 30)
+    _, procedural = held_out_takes(shared_data, ["production"], 2, 30, procedural_fingers=1.0)
+    fingers = np.nonzero(template.layout.parts > 0)[0]
+    for a, b in zip(grasps["production"], procedural["production"]):
+        assert a.n_frames == b.n_frames == 30
+        # the finger markers about their centroid: other poses (the motion-level test in
+        # test_train_loop checks that the bodies are the same motions)
+        rel = lambda t: t.markers[:, fingers] - t.markers[:, fingers].mean(1, keepdims=True)  # noqa: E731
+        assert np.abs(rel(a) - rel(b)).max() > 0.01
 
 
 def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):

@@ -36,7 +36,7 @@ def test_training_resumes_to_the_same_weights(shared_data, tmp_path):
     assert any("resumed from step 3" in line for line in logs)
 
 
-@pytest.mark.parametrize("field", ["body_finger_share", "hand_wrist_share", "hand_ghost_share"])
+@pytest.mark.parametrize("field", ["body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers"])
 @pytest.mark.parametrize("share", [-0.1, 1.5, float("nan")])
 def test_shares_are_shares(field, share):
     with pytest.raises(ValueError, match=field):
@@ -133,3 +133,64 @@ def test_a_deeper_run_starts_as_the_shallower_net(shared_data, tmp_path):
         (fa, sa), (fb, sb) = shallow.scores(pts, mask), deep.scores(pts, mask)
     torch.testing.assert_close(sb, sa, rtol=1e-4, atol=1e-4)
     assert any(grown[k].abs().sum() > 0 for k in grown if k.startswith("encoder.blocks.2."))  # not all zeroed
+
+
+def test_hand_takes_must_be_positive():
+    with pytest.raises(ValueError, match="hand_takes"):
+        LabelerTrainConfig(hand_takes=0)
+
+
+@pytest.mark.shared_data
+def test_a_run_can_start_from_a_shipped_models_net(shared_data, tmp_path):
+    from romo.labeling.model import DEFAULT_MODEL, LabelingModel, load_model
+
+    shipped = load_model()
+    size = {k: shipped.configs["hand"][k] for k in ("width", "depth", "hand_frame", "hand_wrist_labels")}
+    logs = []
+    cfg = dataclasses.replace(TINY, task="hand", k=16, sinkhorn_iters=20, steps=1, lr=1e-12, init_from=str(DEFAULT_MODEL), **size)
+    train_labeler(cfg, shared_data, tmp_path / "h", max_bodies=2, log=logs.append)
+    assert any(f"initialised from {DEFAULT_MODEL} (step {shipped.configs['hand']['trained_steps']})" in s for s in logs)
+    tuned = torch.load(tmp_path / "h" / "checkpoint.pt", weights_only=False)["model"]
+    for k, v in shipped.hand.state_dict().items():
+        torch.testing.assert_close(tuned[k], v, rtol=1e-4, atol=1e-6)
+    # and a release's nets bundle again into the same model, configurations included
+    again = LabelingModel.from_checkpoints(**{n: DEFAULT_MODEL for n in ("aligner", "segmenter", "body", "hand", "hand_aligner")})
+    for name in ("aligner", "segmenter", "body", "hand", "hand_aligner"):
+        assert again.configs[name] == shipped.configs[name]
+        for k, v in getattr(shipped, name).state_dict().items():
+            assert torch.equal(getattr(again, name).state_dict()[k], v)
+    with pytest.raises(ValueError, match="without a 'whole' net"):
+        LabelingModel.from_checkpoints(whole=DEFAULT_MODEL)
+
+
+@pytest.mark.shared_data
+def test_takes_with_procedural_fingers_and_more_hand_takes(shared_data):
+    import numpy as np
+
+    from romo.synth.motion import finger_joint_indices
+    from romo.train.loop import TakeSource
+
+    four = TakeSource(shared_data, held_out=False, max_bodies=2)
+    six = TakeSource(shared_data, held_out=False, max_bodies=2, hand_takes=6)
+    assert [len(four.hands[s]) for s in ("left", "right")] == [4, 4]
+    assert [len(six.hands[s]) for s in ("left", "right")] == [6, 6]
+    # procedural_fingers 0 draws the takes as before; 1 moves every hand procedurally
+    same = TakeSource(shared_data, held_out=False, max_bodies=2, procedural_fingers=0.0)
+    assert np.array_equal(four.take(5, "production", 60).points, same.take(5, "production", 60).points)
+    sk = four.template.skeleton
+    fingers = np.r_[finger_joint_indices(sk, "left"), finger_joint_indices(sk, "right")]
+    from romo.synth.motion import random_full_body_motion
+    for seed in range(3):
+        manip = random_full_body_motion(sk, four.bodies, four.hands, np.random.default_rng(seed))
+        proc = random_full_body_motion(sk, four.bodies, four.hands, np.random.default_rng(seed), procedural_share=1.0)
+        none = random_full_body_motion(sk, four.bodies, {}, np.random.default_rng(seed))
+        assert manip.n_frames == proc.n_frames
+        assert not np.allclose(manip.local_rot[:, fingers], proc.local_rot[:, fingers], atol=1e-3)
+        # the body is the same motion either way (its draws come first)
+        body = np.setdiff1d(np.arange(sk.n_joints), fingers)
+        np.testing.assert_allclose(proc.local_rot[:, body], manip.local_rot[:, body], atol=1e-6)
+        assert none.n_frames == proc.n_frames
+    with pytest.raises(ValueError, match="procedural_fingers"):
+        TakeSource(shared_data, held_out=False, max_bodies=1, procedural_fingers=1.5)
+    with pytest.raises(ValueError, match="hand_takes"):
+        TakeSource(shared_data, held_out=False, max_bodies=1, hand_takes=0)

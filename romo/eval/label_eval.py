@@ -82,10 +82,13 @@ def format_table(results) -> str:
     return "\n".join(lines)
 
 
-def held_out_takes(data_dir: pathlib.Path, profiles, n_takes: int, frames: int, seed: int = 12345):
+def held_out_takes(data_dir: pathlib.Path, profiles, n_takes: int, frames: int, seed: int = 12345,
+                   procedural_fingers: float = 0.0):
     """(template, {profile: takes}): synthetic takes from the held-out motions only (one
-    heading per take), the motions read once for all profiles."""
+    heading per take), the motions read once for all profiles. procedural_fingers: the
+    probability that a take's hand moves procedurally (romo.synth.motion.procedural_fingers:
+    open, fist, point and pinch poses) instead of by a held-out ManipNet take (grasps)."""
     from romo.train.loop import TakeSource
 
-    source = TakeSource(data_dir, held_out=True)
+    source = TakeSource(data_dir, held_out=True, procedural_fingers=procedural_fingers)
     return source.template, {p: [source.take(seed + i, p, frames) for i in range(n_takes)] for p in profiles}

@@ -38,6 +38,22 @@ def _read(path):
     return state
 
 
+def net_checkpoint(path, name: str) -> dict:
+    """A `romo train` checkpoint {"config", "model", "step", ...} as it is, or one net
+    (`name`: aligner, segmenter, body, hand, hand_aligner or whole) of a labeling
+    model's file (`romo bundle`'s, such as the shipped default) in that form, so that
+    a release's nets can be rebundled or fine-tuned without their training folders."""
+    state = _read(path)
+    if state.get("format") == _FORMAT and "nets" in state:
+        net = state["nets"].get(name)
+        if net is None:
+            raise ValueError(f"{path}: a labeling model without a {name!r} net (it has {', '.join(sorted(state['nets']))})")
+        cfg = {k: v for k, v in net["config"].items() if k not in ("trained_steps", "final_metrics")}
+        return {"config": cfg, "model": net["state"], "step": net["config"].get("trained_steps"),
+                "metrics": net["config"].get("final_metrics")}
+    return state
+
+
 def _build(task: str, cfg: dict, state: dict, where: str):
     """The network `romo train` makes for a saved configuration, with its weights loaded."""
     from romo.train.loop import LabelerTrainConfig, build_model
@@ -177,11 +193,11 @@ class LabelingModel:
                 continue
             if name not in cls.NETS:
                 raise ValueError(f"unknown network {name!r}: expected one of {cls.NETS}")
-            state = _read(path)
+            expected = "labeler" if name == "whole" else name
+            state = net_checkpoint(path, name)
             if "model" not in state or "config" not in state:
                 raise ValueError(f"{path}: not a checkpoint of `romo train`")
             cfg = state["config"]
-            expected = "labeler" if name == "whole" else name
             if cfg.get("task") != expected:
                 raise ValueError(f"{path}: a {cfg.get('task')!r} checkpoint where a {expected!r} one was expected")
             nets[name] = _build(cfg["task"], cfg, state["model"], str(path))

@@ -247,20 +247,6 @@ def save_checkpoint(path: pathlib.Path, model, opt, schedule, step: int, cfg: La
     os.replace(tmp, path)
 
 
-def _init_checkpoint(path: str, task: str) -> dict:
-    """What init_from names, as a checkpoint {"config", "model", "step"}: a `romo train`
-    checkpoint as it is, or the task's net of a labeling model (`romo bundle`'s file,
-    such as romo/models/labeler_default.pt), so that a fine-tune can start from a
-    shipped release."""
-    init = torch.load(path, map_location="cpu", weights_only=False)
-    if isinstance(init, dict) and "nets" in init and "format" in init:
-        net = init["nets"].get(task)
-        if net is None:
-            raise ValueError(f"{path}: a labeling model without a {task!r} net (it has {sorted(init['nets'])})")
-        return {"config": net["config"], "model": net["state"], "step": net["config"].get("trained_steps")}
-    return init
-
-
 def saved_config(saved: dict) -> LabelerTrainConfig:
     """The configuration a checkpoint saved, with the defaults of fields added since."""
     return LabelerTrainConfig(**{k: v for k, v in saved.items() if k in LabelerTrainConfig.__dataclass_fields__})
@@ -367,7 +353,9 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
         step, metrics = state["step"], state["metrics"]
         log(f"resumed from step {step}")
     elif cfg.init_from:
-        init = _init_checkpoint(cfg.init_from, cfg.task)
+        from romo.labeling.model import net_checkpoint
+
+        init = net_checkpoint(cfg.init_from, "whole" if cfg.task == "labeler" else cfg.task)
         if init.get("config", {}).get("task") != cfg.task:
             raise ValueError(f"{cfg.init_from}: not a {cfg.task!r} checkpoint to start from")
         weights = dict(init["model"])
