@@ -31,10 +31,12 @@ def procedural_motion(n_frames: int, rate: float = 120.0, seed: int = 0):
     """A Motion of the default skeleton walking on the spot: hips, knees, shoulders and
     elbows swing (sinusoids, radians), the spine sways, the fingers move procedurally.
     The arms hang and the ankles are flexed 0.3 rad (toes 8 degrees below the heels),
-    nearer the training motions' poses than the template's flat feet: the demo's 1,200
-    frames label at body / hand F1 93.6 / 32.0 with the default model, where arms
-    raised over the head (a sign error, now fixed) and flat feet gave 61.8 / 18.8. Why
-    its hands label so poorly is not yet understood."""
+    nearer the training motions' poses than the template's flat feet (arms raised over
+    the head, a sign error since fixed, and flat feet had given body / hand F1 61.8 /
+    18.8). The fingers blend open, fist, point and pinch poses: the tenth release's nets,
+    which had seen ManipNet's grasps alone, labeled the demo's 1,200 frames at 93.6 /
+    32.0; the eleventh's, trained on procedural fingers too, at the figures of
+    romo/models/README.md."""
     from romo.synth.motion import Motion, finger_joint_indices, procedural_fingers
 
     sk = default_template().skeleton
