@@ -23,8 +23,9 @@ class RawTake:
         if not self.rate > 0:
             raise ValueError(f"RawTake: rate must be > 0 Hz, got {self.rate}")
         pts = pts.astype(np.float32, copy=False)
-        if not np.isfinite(pts).all():
-            bad = int(np.nonzero(~np.isfinite(pts).all(1))[0][0])
+        finite = np.isfinite(pts).all(1)
+        if not finite.all():
+            bad = int(np.argmin(finite))
             raise ValueError(f"RawTake: points must be finite (a point not seen is left out of its frame), "
                              f"point {bad} is {pts[bad].tolist()}")
         object.__setattr__(self, "points", pts)

@@ -167,7 +167,7 @@ def test_a_run_can_start_from_a_shipped_models_net(shared_data, tmp_path):
 def test_takes_with_procedural_fingers_and_more_hand_takes(shared_data):
     import numpy as np
 
-    from romo.synth.motion import finger_joint_indices
+    from romo.synth.motion import finger_joint_indices, random_full_body_motion
     from romo.train.loop import TakeSource
 
     four = TakeSource(shared_data, held_out=False, max_bodies=2)
@@ -179,7 +179,7 @@ def test_takes_with_procedural_fingers_and_more_hand_takes(shared_data):
     assert np.array_equal(four.take(5, "production", 60).points, same.take(5, "production", 60).points)
     sk = four.template.skeleton
     fingers = np.r_[finger_joint_indices(sk, "left"), finger_joint_indices(sk, "right")]
-    from romo.synth.motion import random_full_body_motion
+    body = np.setdiff1d(np.arange(sk.n_joints), fingers)
     for seed in range(3):
         manip = random_full_body_motion(sk, four.bodies, four.hands, np.random.default_rng(seed))
         proc = random_full_body_motion(sk, four.bodies, four.hands, np.random.default_rng(seed), procedural_share=1.0)
@@ -187,7 +187,6 @@ def test_takes_with_procedural_fingers_and_more_hand_takes(shared_data):
         assert manip.n_frames == proc.n_frames
         assert not np.allclose(manip.local_rot[:, fingers], proc.local_rot[:, fingers], atol=1e-3)
         # the body is the same motion either way (its draws come first)
-        body = np.setdiff1d(np.arange(sk.n_joints), fingers)
         np.testing.assert_allclose(proc.local_rot[:, body], manip.local_rot[:, body], atol=1e-6)
         assert none.n_frames == proc.n_frames
     with pytest.raises(ValueError, match="procedural_fingers"):

@@ -171,9 +171,11 @@ class TakeSource:
         if not body_files:
             raise ValueError(f"no body motions found under {data_dir / 'motion' / 'bandai1'}")
         self.bodies = [retarget(read_bvh(p), sk, BANDAI_TO_SMPLH) for p in body_files]
-        self.hands = {side: [retarget(read_bvh(p, unit="m"), sk, manipnet_map(side)) for p in chosen
-                             if p.parent.name == "manipnet_hands" and p.name.endswith(f"_{side}Hand.bvh")][:hand_takes]
-                      for side in ("left", "right")}
+        hand_files = {side: [p for p in chosen if p.parent.name == "manipnet_hands"
+                             and p.name.endswith(f"_{side}Hand.bvh")][:hand_takes] for side in ("left", "right")}
+        # only the takes kept are read and retargeted
+        self.hands = {side: [retarget(read_bvh(p, unit="m"), sk, manipnet_map(side)) for p in files]
+                      for side, files in hand_files.items()}
         occ = data_dir / "occlusion"
         self.stats = OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
 
