@@ -7,7 +7,7 @@ import torch
 from romo.bodies import default_template
 from romo.labeling.hands import HandRig
 from romo.labeling.model import LabelingModel, load_model
-from romo.labeling.pipeline import LabelConfig, label_take
+from romo.labeling.pipeline import TOP_K, LabelConfig, label_take, own_votes
 from romo.takes import RawTake
 from tests_helpers import still_take
 
@@ -868,3 +868,19 @@ def test_the_rigid_check_runs_on_the_pooled_labels(rng):
                                                                       rigid=None)).point_labels)
     with pytest.raises(ValueError, match="rigid"):
         LabelConfig(rigid=0.02)
+
+
+@pytest.mark.parametrize("dustbin_weight", [1.0, 0.8, 0.3])
+def test_own_votes_are_each_points_arg_max_over_labels_and_weighted_dustbin(rng, dustbin_weight):
+    N = 20
+    conf = rng.dirichlet(np.full(N + 1, 0.3), size=500).astype(np.float32)
+    # top-k as label_batches keeps them (arg-partition: unordered)
+    best = np.argpartition(-conf[:, :N], TOP_K - 1, axis=1)[:, :TOP_K]
+    top = np.take_along_axis(conf, best, 1)
+    got = own_votes(best.astype(np.int16), top, conf[:, N], dustbin_weight)
+    weighted = conf.copy()
+    weighted[:, N] *= dustbin_weight
+    want = [int(np.argmax(row)) if np.argmax(row) < N else -1 for row in weighted]
+    np.testing.assert_array_equal(got, want)
+    assert (got == -1).any() and (got >= 0).any()
+    assert own_votes(np.zeros((0, TOP_K), np.int16), np.zeros((0, TOP_K), np.float32), np.zeros(0, np.float32), 1.0).shape == (0,)

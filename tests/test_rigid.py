@@ -28,7 +28,7 @@ def test_nan_median_matches_numpy(rng, dtype, axis):
     np.testing.assert_allclose(got, want, rtol=1e-6 if dtype == np.float32 else 1e-12)
 
 
-def rigid_pairs_naive(markers, check):
+def rigid_pairs_naive(markers, check, voted=None, voted_labels=None):
     """Label by label and pair by pair, with np.nanmedian."""
     T, N, _ = markers.shape
     step = max(1, -(-T // check.sample_frames))
@@ -45,7 +45,13 @@ def rigid_pairs_naive(markers, check):
                 continue
             rest = np.median(d)
             spread = np.median(np.abs(d - rest))
-            outside = np.mean(np.abs(d - rest) > check.reject)
+            off = d
+            if voted is not None and voted_labels is not None and voted_labels[i] and voted_labels[j]:
+                off = np.linalg.norm(voted[::step, i].astype(np.float64) - voted[::step, j], axis=1)
+                off = off[np.isfinite(off)]
+            outside = np.mean(np.abs(off - rest) > check.reject) if len(off) else 0.0
+            if off is not d and np.mean(np.abs(d - rest) > check.reject) > check.max_outside_unvoted:
+                outside = np.inf
             if rest < check.max_distance and spread < check.max_spread and outside <= check.max_outside:
                 cands.append((spread, j, rest))
         rows.append(sorted(cands)[: check.partners])
@@ -108,6 +114,59 @@ def test_rigid_pairs_match_the_naive_loops(rng):
     bent[70:, 1] += np.float32([0.05, 0.0, 0.0])
     assert not rigid_pairs(bent, RigidCheck(min_frames=20)).valid.any()
     assert rigid_pairs(bent, RigidCheck(min_frames=20, max_outside=0.35)).valid.all()
+
+
+def test_rigid_pairs_with_votes_match_the_naive_loops(rng):
+    markers = _rigid_take(rng, T=90)
+    markers[rng.random(markers.shape[:2]) < 0.1] = np.nan
+    # 20 % of the frames off for two markers (5 cm): where they are off, they vote for
+    # nothing, so only the pairs tested on the voted frames stay rigid.
+    markers[:18, [2, 6]] += np.float32([0.05, 0.0, 0.0])
+    voted = markers.copy()
+    voted[:18, [2, 6]] = np.nan
+    voted[rng.random(markers.shape[:2]) < 0.1] = np.nan
+    check = RigidCheck(partners=3, min_frames=20)
+    for voted_labels in (np.arange(16) < 4, np.ones(16, bool), np.zeros(16, bool)):
+        pairs = rigid_pairs(markers, check, voted, voted_labels)
+        want = rigid_pairs_naive(markers, check, voted, voted_labels)
+        for i, row in enumerate(want):
+            k = len(row)
+            assert pairs.valid[i].sum() == k and pairs.valid[i, :k].all()
+            np.testing.assert_array_equal(pairs.partners[i, :k], [j for _, j, _ in row])
+        # Marker 2's pairs (segment 0) pass only where segment 0's labels are voted ones.
+        assert pairs.valid[2].any() == bool(voted_labels[:4].all())
+        assert pairs.valid[6].any() == bool(voted_labels[4:8].all())
+    np.testing.assert_array_equal(rigid_pairs(markers, check, voted, None).valid, rigid_pairs(markers, check).valid)
+    # Off in over max_outside_unvoted of all frames: out, however the votes fall.
+    strict = RigidCheck(partners=3, min_frames=20, max_outside_unvoted=0.15)
+    pairs = rigid_pairs(markers, strict, voted, np.ones(16, bool))
+    assert not pairs.valid[2].any() and not pairs.valid[6].any()
+    want = rigid_pairs_naive(markers, strict, voted, np.ones(16, bool))
+    assert [int(v.sum()) for v in pairs.valid] == [len(row) for row in want]
+
+
+def test_votes_let_the_check_mend_a_long_swap_of_two_crossing_markers(rng):
+    # Two segments side by side (knees 15 cm apart); the tracklets swap a marker of each
+    # for the first 20 % of the take, longer than max_outside lets a rigid pair be off.
+    markers = _rigid_take(rng, T=150, segments=2)
+    # Segment 1 beside segment 0, swinging 5 cm to and fro: no pair across them is rigid.
+    swing = 0.05 * np.sin(np.arange(150) / 8.0)
+    markers[:, 4:] += (np.float32([-0.35, 0.0, 0.0]) + swing[:, None] * np.float32([0.0, 1.0, 0.0]))[:, None]
+    points, offsets, truth = _cloud(markers, rng, drop=0.0)
+    frame = np.repeat(np.arange(150), np.diff(offsets))
+    pred = truth.copy()
+    early = frame < 30
+    pred[early & (truth == 0)], pred[early & (truth == 4)] = 4, 0
+    swapped = early & ((truth == 0) | (truth == 4))
+    # Without votes the swapped pairs look bent and the swap stays.
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 8)[swapped], pred[swapped])
+    # Every point votes for its own marker (its labeler was right frame by frame).
+    mended = check_labels(points, offsets, pred, 8, votes=truth, voted_labels=np.ones(8, bool))
+    np.testing.assert_array_equal(mended, truth)
+    # Pairs with a label outside voted_labels are tested as without votes.
+    others = ~np.isin(np.arange(8), [0, 4])
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 8, votes=truth, voted_labels=others),
+                                  check_labels(points, offsets, pred, 8))
 
 
 def check_labels_naive(points, offsets, labels, n_labels, check):
@@ -301,10 +360,17 @@ def test_check_labels_rejects_bad_input(rng):
         check_labels(pts, off, np.array([0, 1, 2, -1]), 2)
     with pytest.raises(ValueError, match="labels must lie"):
         check_labels(pts, off, np.array([0, 1, -2, -1]), 2)
+    with pytest.raises(ValueError, match="votes"):
+        check_labels(pts, off, lab, 2, votes=lab[:3], voted_labels=np.ones(2, bool))
+    with pytest.raises(ValueError, match="votes"):
+        check_labels(pts, off, lab, 2, votes=lab.astype(np.float32), voted_labels=np.ones(2, bool))
+    with pytest.raises(ValueError, match="voted_labels"):
+        check_labels(pts, off, lab, 2, votes=lab, voted_labels=np.ones(3, bool))
     for bad in (dict(partners=0), dict(max_spread=0.0), dict(max_distance=-1.0), dict(reject=0.0), dict(accept=-0.1),
                 dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
                 dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5),
-                dict(max_outside=-0.1), dict(max_outside=1.5)):
+                dict(max_outside=-0.1), dict(max_outside=1.5), dict(max_outside_unvoted=-0.1),
+                dict(max_outside_unvoted=1.5)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 

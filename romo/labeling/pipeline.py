@@ -638,6 +638,16 @@ def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, n
 TOP_K = 8  # per-point confidences kept for the final labels (see label_batches)
 
 
+def own_votes(top_labels: np.ndarray, top_conf: np.ndarray, dustbin: np.ndarray, dustbin_weight: float) -> np.ndarray:
+    """(P,) int64: the label each point votes for alone, as in the tracklets' votes (q = 0):
+    its most confident label (top_labels (P, k), top_conf (P, k)), or -1 where
+    dustbin_weight x its dustbin confidence (P,) is higher."""
+    if not len(top_labels):
+        return np.zeros(0, np.int64)
+    best = np.take_along_axis(top_labels, top_conf.argmax(1)[:, None], 1)[:, 0].astype(np.int64)
+    return np.where(top_conf.max(1) >= dustbin_weight * dustbin, best, -1)
+
+
 def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.ndarray | None = None) -> LabeledTake:
     """The tracklet and labeling stages, batch by batch: `batches` yields (t0, t1,
     confidences (V, N + 1), features (V, d) or None) for consecutive frame ranges.
@@ -654,7 +664,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
 
     Tracklets carry across batches (TrackletStream) and their L-q sums add up
     (ScorePool); the labels are resolved once the take is over, then go through the
-    rigid check (config.rigid, romo.labeling.rigid.check_labels). Between batches only
+    rigid check (config.rigid, romo.labeling.rigid.check_labels, with each point's own
+    vote and, given parts, the body's labels as voted_labels). Between batches only
     the tracklet ids (P,), each point's TOP_K most confident labels with their
     confidences and its dustbin confidence are kept, with the sums of the open
     tracklets and the candidate labels of the closed ones (ScorePool). A point's
@@ -722,7 +733,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     if stream is not None:
         labels = pool.labels(ids, off)
         if config.rigid is not None:
-            labels = check_labels(raw.points, off, labels, N, config.rigid)
+            votes = own_votes(top_labels, top_conf, dustbin, config.dustbin_weight)
+            body_labels = None if parts is None else np.asarray(parts) == 0
+            labels = check_labels(raw.points, off, labels, N, config.rigid, votes, body_labels)
     markers = labeled_markers(raw.points, off, labels, N)
     real = labels >= 0
     own = top_labels == labels[:, None]

@@ -9,7 +9,9 @@ them), and each labeled point can be tested against them in its own frame:
 1. pairs (rigid_pairs): for each label, the `partners` labels whose distance to it
    varies least over the take (median absolute deviation under max_spread, median
    distance under max_distance, seen together in min_frames sampled frames, off
-   their median by more than `reject` in at most max_outside of them); a
+   their median by more than `reject` in at most max_outside of them, counted for
+   pairs of the body's labels only in the frames where both points hold the label
+   they vote for themselves: see check_labels); a
    labeled point's residual is the median of | |p - p_j| - d_j | over its label's
    partners j seen in its frame;
 2. exchange (_exchanges): a point that fits its label worse than swap_above gives it
@@ -61,6 +63,10 @@ class RigidCheck:
         swap_above gives it to a free point of its frame, or swaps it with another such
         point, when that cuts the summed residual to under swap_gain of what it was
         (swap_above inf: never).
+    max_outside_unvoted: with votes (check_labels), for the pairs tested on the voted
+        frames, the largest share of all their frames that may be off: a pair that bends
+        for much of the take (the kneeling actor's thigh and shank, off in 46 % of the
+        frames) stays out even where the labeler happens to be unsure while it bends.
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
@@ -78,6 +84,7 @@ class RigidCheck:
     sample_frames: int = 150
     swap_above: float = 0.006
     swap_gain: float = 0.5
+    max_outside_unvoted: float = 0.25
     passes: int = 3
 
     def __post_init__(self):
@@ -93,6 +100,7 @@ class RigidCheck:
             "sample_frames": (self.sample_frames, "an int >= 1", isinstance(self.sample_frames, (int, np.integer))
                               and self.sample_frames >= 1),
             "max_outside": (self.max_outside, "in [0, 1]", 0 <= self.max_outside <= 1),
+            "max_outside_unvoted": (self.max_outside_unvoted, "in [0, 1]", 0 <= self.max_outside_unvoted <= 1),
             "swap_above": (self.swap_above, ">= 0 metres", 0 <= self.swap_above <= np.inf),
             "swap_gain": (self.swap_gain, "in (0, 1]", 0 < self.swap_gain <= 1),
             "passes": (self.passes, "an int >= 1", isinstance(self.passes, (int, np.integer)) and self.passes >= 1),
@@ -137,19 +145,40 @@ def nan_median(a: np.ndarray, axis: int) -> np.ndarray:
     return np.where(n[..., 0] > 0, out, np.nan)
 
 
-def rigid_pairs(markers: np.ndarray, check: RigidCheck) -> RigidPairs:
-    """Each label's most rigid partners from the labeled markers (T, N, 3) (NaN: not
-    seen), over at most check.sample_frames evenly spaced frames."""
-    T, N, _ = markers.shape
-    step = max(1, -(-T // check.sample_frames))
+def _sampled_distances(markers: np.ndarray, step: int) -> np.ndarray:
+    """(S, N, N) distances between the markers (T, N, 3) of every step-th frame, NaN
+    where either is missing."""
     sample = markers[::step]
     diff = sample[:, :, None] - sample[:, None]
-    dist = np.sqrt(np.einsum("sijc,sijc->sij", diff, diff))  # (S, N, N), NaN where either is missing
+    return np.sqrt(np.einsum("sijc,sijc->sij", diff, diff))
+
+
+def _outside_share(dist: np.ndarray, rest: np.ndarray, reject: float) -> np.ndarray:
+    """(N, N): the share of the frames with both markers seen (dist (S, N, N)) whose
+    distance is off rest (N, N) by more than reject metres."""
+    with np.errstate(invalid="ignore"):
+        return (np.abs(dist - rest) > reject).sum(0) / np.maximum(np.isfinite(dist).sum(0), 1)
+
+
+def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None = None,
+                voted_labels: np.ndarray | None = None) -> RigidPairs:
+    """Each label's most rigid partners from the labeled markers (T, N, 3) (NaN: not
+    seen), over at most check.sample_frames evenly spaced frames. voted (T, N, 3): the
+    markers whose point votes for its label itself (check_labels), NaN elsewhere; for a
+    pair of labels both in voted_labels (N,) bool, max_outside is tested on those, and
+    max_outside_unvoted on every frame."""
+    T, N, _ = markers.shape
+    step = max(1, -(-T // check.sample_frames))
+    dist = _sampled_distances(markers, step)
     count = np.isfinite(dist).sum(0)
     rest = nan_median(dist, 0)
     spread = nan_median(np.abs(dist - rest), 0)
-    with np.errstate(invalid="ignore"):
-        outside = (np.abs(dist - rest) > check.reject).sum(0) / np.maximum(count, 1)
+    outside = _outside_share(dist, rest, check.reject)
+    if voted is not None and voted_labels is not None and np.any(voted_labels):
+        mine = np.asarray(voted_labels, bool)
+        on_votes = _outside_share(_sampled_distances(voted, step), rest, check.reject)
+        on_votes = np.where(outside <= check.max_outside_unvoted, on_votes, np.inf)
+        outside = np.where(mine[:, None] & mine[None], on_votes, outside)
     rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
              & (outside <= check.max_outside) & ~np.eye(N, dtype=bool))
     K = min(check.partners, max(N - 1, 1))
@@ -265,12 +294,24 @@ def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.nd
 
 
 def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_labels: int,
-                 check: RigidCheck = RigidCheck()) -> np.ndarray:
+                 check: RigidCheck = RigidCheck(), votes: np.ndarray | None = None,
+                 voted_labels: np.ndarray | None = None) -> np.ndarray:
     """The labels (P,) int32 after the rigid check (module docstring): doubtful labels
     exchanged, rejected points -1, free points that fit a missing label given it; still
     at most one point per label and frame. points (P, 3) metres,
     offsets (T + 1,), labels (P,) in [-1, n_labels) with at most one point per label and
-    frame (as label_batches resolves them). Inputs are not modified."""
+    frame (as label_batches resolves them). Inputs are not modified.
+
+    votes (P,) int: each point's own label in its frame alone (-1: none), as its
+    confidences vote in the tracklets; voted_labels (N,) bool: the labels whose pairs
+    are tested against max_outside only in the frames where both points hold their own
+    vote (None for either: in every frame). Where two tracklets cross and swap their
+    markers for a stretch of the take, the swapped frames lie off the pair's median;
+    over a tenth of the take they would make a rigid pair look bent and leave the swap
+    unchecked, while the swapped points seldom vote for the labels they were given.
+    label_batches gives it for the body's labels: finger pairs that bend lie off their
+    median mostly where the labeler is unsure as well, so on the voted frames alone
+    many would pass as rigid (docs/labeling.md has the figures)."""
     points = np.asarray(points, np.float32)
     labels = np.asarray(labels)
     offsets = np.asarray(offsets, np.int64)
@@ -280,13 +321,22 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         raise ValueError("check_labels: offsets must rise from 0 to the number of points")
     if len(labels) and (labels.min() < -1 or labels.max() >= n_labels):
         raise ValueError(f"check_labels: labels must lie in [-1, {n_labels}), got {labels.min()}..{labels.max()}")
+    if votes is not None:
+        votes = np.asarray(votes)
+        if votes.shape != labels.shape or votes.dtype.kind not in "iu":
+            raise ValueError(f"check_labels: votes must be ({len(labels)},) integers, got shape {votes.shape} {votes.dtype}")
+    if voted_labels is not None and np.shape(voted_labels) != (n_labels,):
+        raise ValueError(f"check_labels: voted_labels must be ({n_labels},) bool, got shape {np.shape(voted_labels)}")
     out = labels.astype(np.int32, copy=True)
     if not len(points) or n_labels < 2:
         return out
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
     for _ in range(check.passes):
         markers = labeled_markers(points, offsets, out, n_labels)
-        pairs = rigid_pairs(markers, check)
+        voted = None
+        if votes is not None and voted_labels is not None:
+            voted = labeled_markers(points, offsets, np.where(out == votes, out, -1), n_labels)
+        pairs = rigid_pairs(markers, check, voted, voted_labels)
         if not pairs.valid.any():
             break
         residual, seen = _point_residuals(points, frame, out, markers, pairs)
