@@ -860,6 +860,19 @@ def test_the_rigid_check_runs_on_the_pooled_labels(rng):
     real = want >= 0
     np.testing.assert_array_equal(on.markers[frame[real], want[real]], raw.points[real])
     assert np.isfinite(on.markers[..., 0]).sum() == real.sum()
+    # Given the labels' parts, the check gets each point's own vote (its arg-max against
+    # the weighted dustbin) and the body's labels, unless use_votes is off.
+    parts = np.asarray(default_template().layout.parts)
+    pooled = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=None), parts)
+    voted = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=check), parts)
+    weighted = conf.copy()
+    weighted[:, N] *= LabelConfig().dustbin_weight
+    votes = np.where(weighted.argmax(1) < N, weighted.argmax(1), -1)
+    np.testing.assert_array_equal(voted.point_labels, check_labels(raw.points, raw.offsets, pooled.point_labels, N,
+                                                                   check, votes, parts == 0))
+    unvoted = LabelConfig(use_features=False, rigid=dataclasses.replace(check, use_votes=False))
+    np.testing.assert_array_equal(labels_from_confidences(raw, conf, feats, names, unvoted, parts).point_labels,
+                                  check_labels(raw.points, raw.offsets, pooled.point_labels, N, check))
     # Single frame (no tracklets): no check, it needs the take.
     single = LabelConfig(use_features=False, use_tracklets=False)
     np.testing.assert_array_equal(labels_from_confidences(raw, conf, feats, names, single).point_labels,

@@ -370,7 +370,7 @@ def test_check_labels_rejects_bad_input(rng):
                 dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
                 dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5),
                 dict(max_outside=-0.1), dict(max_outside=1.5), dict(max_outside_unvoted=-0.1),
-                dict(max_outside_unvoted=1.5)):
+                dict(max_outside_unvoted=1.5), dict(use_votes=1)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 

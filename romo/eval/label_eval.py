@@ -34,6 +34,8 @@ ABLATIONS = {
     "one threshold over the edge window (no growth)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, window_growth=0.0)),
     "without the rigid check": dataclasses.replace(_FULL, rigid=None),
+    "rigid check without votes (all frames, every pair)": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, use_votes=False)),
     "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(

@@ -664,8 +664,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
 
     Tracklets carry across batches (TrackletStream) and their L-q sums add up
     (ScorePool); the labels are resolved once the take is over, then go through the
-    rigid check (config.rigid, romo.labeling.rigid.check_labels, with each point's own
-    vote and, given parts, the body's labels as voted_labels). Between batches only
+    rigid check (config.rigid, romo.labeling.rigid.check_labels; given parts and with
+    config.rigid.use_votes, with each point's own vote and the body's labels as
+    voted_labels). Between batches only
     the tracklet ids (P,), each point's TOP_K most confident labels with their
     confidences and its dustbin confidence are kept, with the sums of the open
     tracklets and the candidate labels of the closed ones (ScorePool). A point's
@@ -733,8 +734,10 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     if stream is not None:
         labels = pool.labels(ids, off)
         if config.rigid is not None:
-            votes = own_votes(top_labels, top_conf, dustbin, config.dustbin_weight)
-            body_labels = None if parts is None else np.asarray(parts) == 0
+            votes, body_labels = None, None
+            if config.rigid.use_votes and parts is not None:
+                votes = own_votes(top_labels, top_conf, dustbin, config.dustbin_weight)
+                body_labels = np.asarray(parts) == 0
             labels = check_labels(raw.points, off, labels, N, config.rigid, votes, body_labels)
     markers = labeled_markers(raw.points, off, labels, N)
     real = labels >= 0

@@ -67,6 +67,9 @@ class RigidCheck:
         frames, the largest share of all their frames that may be off: a pair that bends
         for much of the take (the kneeling actor's thigh and shank, off in 46 % of the
         frames) stays out even where the labeler happens to be unsure while it bends.
+    use_votes: give the check each point's own vote, so that body pairs are tested
+        against max_outside on the voted frames (label_batches, check_labels); False:
+        every pair on all its frames (the ninth to eleventh releases' check).
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
@@ -85,6 +88,7 @@ class RigidCheck:
     swap_above: float = 0.006
     swap_gain: float = 0.5
     max_outside_unvoted: float = 0.25
+    use_votes: bool = True
     passes: int = 3
 
     def __post_init__(self):
@@ -105,6 +109,7 @@ class RigidCheck:
             "swap_gain": (self.swap_gain, "in (0, 1]", 0 < self.swap_gain <= 1),
             "passes": (self.passes, "an int >= 1", isinstance(self.passes, (int, np.integer)) and self.passes >= 1),
         }
+        checks["use_votes"] = (self.use_votes, "True or False", isinstance(self.use_votes, (bool, np.bool_)))
         for name, (value, expected, ok) in checks.items():
             if not ok:
                 raise ValueError(f"RigidCheck.{name}: expected {expected}, got {value!r}")
