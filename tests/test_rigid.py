@@ -47,8 +47,8 @@ def rigid_pairs_naive(markers, check, voted=None, voted_labels=None):
             spread = np.median(np.abs(d - rest))
             off = d
             if voted is not None and voted_labels is not None and voted_labels[i] and voted_labels[j]:
-                off = np.linalg.norm(voted[::step, i].astype(np.float64) - voted[::step, j], axis=1)
-                off = off[np.isfinite(off)]
+                off = np.linalg.norm(sample[:, i] - sample[:, j], axis=1)
+                off = off[voted[::step, i] & voted[::step, j] & np.isfinite(off)]
             outside = np.mean(np.abs(off - rest) > check.reject) if len(off) else 0.0
             if off is not d and np.mean(np.abs(d - rest) > check.reject) > check.max_outside_unvoted:
                 outside = np.inf
@@ -122,9 +122,9 @@ def test_rigid_pairs_with_votes_match_the_naive_loops(rng):
     # 20 % of the frames off for two markers (5 cm): where they are off, they vote for
     # nothing, so only the pairs tested on the voted frames stay rigid.
     markers[:18, [2, 6]] += np.float32([0.05, 0.0, 0.0])
-    voted = markers.copy()
-    voted[:18, [2, 6]] = np.nan
-    voted[rng.random(markers.shape[:2]) < 0.1] = np.nan
+    voted = np.isfinite(markers[..., 0])
+    voted[:18, [2, 6]] = False
+    voted[rng.random(markers.shape[:2]) < 0.1] = False
     check = RigidCheck(partners=3, min_frames=20)
     for voted_labels in (np.arange(16) < 4, np.ones(16, bool), np.zeros(16, bool)):
         pairs = rigid_pairs(markers, check, voted, voted_labels)

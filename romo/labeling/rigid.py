@@ -168,10 +168,10 @@ def _outside_share(dist: np.ndarray, rest: np.ndarray, reject: float) -> np.ndar
 def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None = None,
                 voted_labels: np.ndarray | None = None) -> RigidPairs:
     """Each label's most rigid partners from the labeled markers (T, N, 3) (NaN: not
-    seen), over at most check.sample_frames evenly spaced frames. voted (T, N, 3): the
-    markers whose point votes for its label itself (check_labels), NaN elsewhere; for a
-    pair of labels both in voted_labels (N,) bool, max_outside is tested on those, and
-    max_outside_unvoted on every frame."""
+    seen), over at most check.sample_frames evenly spaced frames. voted (T, N) bool: the
+    markers whose point votes for its label itself (check_labels); for a pair of labels
+    both in voted_labels (N,) bool, max_outside is tested on the frames where both are,
+    and max_outside_unvoted on every frame."""
     T, N, _ = markers.shape
     step = max(1, -(-T // check.sample_frames))
     dist = _sampled_distances(markers, step)
@@ -181,7 +181,8 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None
     outside = _outside_share(dist, rest, check.reject)
     if voted is not None and voted_labels is not None and np.any(voted_labels):
         mine = np.asarray(voted_labels, bool)
-        on_votes = _outside_share(_sampled_distances(voted, step), rest, check.reject)
+        both_voted = voted[::step, :, None] & voted[::step, None]
+        on_votes = _outside_share(np.where(both_voted, dist, np.nan), rest, check.reject)
         on_votes = np.where(outside <= check.max_outside_unvoted, on_votes, np.inf)
         outside = np.where(mine[:, None] & mine[None], on_votes, outside)
     rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
@@ -340,7 +341,9 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         markers = labeled_markers(points, offsets, out, n_labels)
         voted = None
         if votes is not None and voted_labels is not None:
-            voted = labeled_markers(points, offsets, np.where(out == votes, out, -1), n_labels)
+            voted = np.zeros(markers.shape[:2], bool)
+            own = (out >= 0) & (out == votes)
+            voted[frame[own], out[own]] = True
         pairs = rigid_pairs(markers, check, voted, voted_labels)
         if not pairs.valid.any():
             break
