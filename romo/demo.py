@@ -35,7 +35,7 @@ def procedural_motion(n_frames: int, rate: float = 120.0, seed: int = 0):
     the head, a sign error since fixed, and flat feet had given body / hand F1 61.8 /
     18.8). The fingers blend open, fist, point and pinch poses: the tenth release's nets,
     which had seen ManipNet's grasps alone, labeled the demo's 1,200 frames at 93.6 /
-    32.0; the eleventh's, trained on procedural fingers too, at the figures of
+    32.0; the eleventh's and later ones, trained on procedural fingers too, at the figures of
     romo/models/README.md."""
     from romo.synth.motion import Motion, finger_joint_indices, procedural_fingers
 

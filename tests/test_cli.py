@@ -28,7 +28,7 @@ def test_demo_runs_without_the_shared_data(monkeypatch, capsys):
     monkeypatch.setattr("romo.data.shared_data_dir", lambda: None)
     figures = run_demo(DemoConfig(frames=240, seed=0))
     assert "procedural motion" in capsys.readouterr().out and 0 <= figures["hand_f1"] <= 1
-    # eleventh release: 1.000 / 0.999 measured; the tenth (fingers of grasps alone) 0.943 / 0.522,
+    # eleventh and twelfth releases: 1.000 / 0.999 measured; the tenth (fingers of grasps alone) 0.943 / 0.522,
     # with the arms over the head 0.61 on bodies
     assert figures["body_f1"] > 0.97 and figures["hand_f1"] > 0.9
 
