@@ -137,6 +137,8 @@ def test_rigid_pairs_with_votes_match_the_naive_loops(rng):
         assert pairs.valid[2].any() == bool(voted_labels[:4].all())
         assert pairs.valid[6].any() == bool(voted_labels[4:8].all())
     np.testing.assert_array_equal(rigid_pairs(markers, check, voted, None).valid, rigid_pairs(markers, check).valid)
+    with pytest.raises(ValueError, match="voted"):
+        rigid_pairs(markers, check, voted[:-1], np.ones(16, bool))
     # Off in over max_outside_unvoted of all frames: out, however the votes fall.
     strict = RigidCheck(partners=3, min_frames=20, max_outside_unvoted=0.15)
     pairs = rigid_pairs(markers, strict, voted, np.ones(16, bool))

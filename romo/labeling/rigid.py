@@ -108,8 +108,8 @@ class RigidCheck:
             "swap_above": (self.swap_above, ">= 0 metres", 0 <= self.swap_above <= np.inf),
             "swap_gain": (self.swap_gain, "in (0, 1]", 0 < self.swap_gain <= 1),
             "passes": (self.passes, "an int >= 1", isinstance(self.passes, (int, np.integer)) and self.passes >= 1),
+            "use_votes": (self.use_votes, "True or False", isinstance(self.use_votes, (bool, np.bool_))),
         }
-        checks["use_votes"] = (self.use_votes, "True or False", isinstance(self.use_votes, (bool, np.bool_)))
         for name, (value, expected, ok) in checks.items():
             if not ok:
                 raise ValueError(f"RigidCheck.{name}: expected {expected}, got {value!r}")
@@ -173,6 +173,8 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None
     both in voted_labels (N,) bool, max_outside is tested on the frames where both are,
     and max_outside_unvoted on every frame."""
     T, N, _ = markers.shape
+    if voted is not None and np.shape(voted) != (T, N):
+        raise ValueError(f"rigid_pairs: voted must be ({T}, {N}) bool like the markers, got shape {np.shape(voted)}")
     step = max(1, -(-T // check.sample_frames))
     dist = _sampled_distances(markers, step)
     count = np.isfinite(dist).sum(0)
