@@ -150,14 +150,6 @@ def nan_median(a: np.ndarray, axis: int) -> np.ndarray:
     return np.where(n[..., 0] > 0, out, np.nan)
 
 
-def _sampled_distances(markers: np.ndarray, step: int) -> np.ndarray:
-    """(S, N, N) distances between the markers (T, N, 3) of every step-th frame, NaN
-    where either is missing."""
-    sample = markers[::step]
-    diff = sample[:, :, None] - sample[:, None]
-    return np.sqrt(np.einsum("sijc,sijc->sij", diff, diff))
-
-
 def _outside_share(dist: np.ndarray, rest: np.ndarray, reject: float) -> np.ndarray:
     """(N, N): the share of the frames with both markers seen (dist (S, N, N)) whose
     distance is off rest (N, N) by more than reject metres."""
@@ -176,7 +168,9 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None
     if voted is not None and np.shape(voted) != (T, N):
         raise ValueError(f"rigid_pairs: voted must be ({T}, {N}) bool like the markers, got shape {np.shape(voted)}")
     step = max(1, -(-T // check.sample_frames))
-    dist = _sampled_distances(markers, step)
+    sample = markers[::step]
+    diff = sample[:, :, None] - sample[:, None]
+    dist = np.sqrt(np.einsum("sijc,sijc->sij", diff, diff))  # (S, N, N), NaN where either is missing
     count = np.isfinite(dist).sum(0)
     rest = nan_median(dist, 0)
     spread = nan_median(np.abs(dist - rest), 0)
