@@ -229,7 +229,9 @@ def _one_pass_naive(points, offsets, labels, n_labels, check):
     markers = labeled_markers(points, offsets, out, n_labels)
     fills = {}
     for t in range(T):
-        free = [p for p in range(offsets[t], offsets[t + 1]) if out[p] < 0]
+        # Free: unlabeled, or (fill_from_unchecked) labeled with no partner seen to check it.
+        free = [p for p in range(offsets[t], offsets[t + 1])
+                if out[p] < 0 or (check.fill_from_unchecked and residual(points[p], t, out[p], markers)[1] == 0)]
         claims = []
         for i in range(n_labels):
             if np.isfinite(markers[t, i, 0]) or not free:
@@ -248,31 +250,74 @@ def _one_pass_naive(points, offsets, labels, n_labels, check):
     return out
 
 
+def _wandering(markers, label=3, amplitude=0.05):
+    """The markers with one of them swinging on its segment (no rigid partner)."""
+    out = markers.copy()
+    out[:, label] += (amplitude * np.sin(np.arange(len(markers)) / 5.0))[:, None]
+    return out
+
+
 def test_check_labels_matches_the_naive_loops(rng):
-    markers = _rigid_take(rng, T=80, jitter=0.002)
+    markers = _wandering(_rigid_take(rng, T=80, jitter=0.002))
     points, offsets, truth = _cloud(markers, rng, ghosts_per_frame=3)
-    # Labels with errors of every kind: ghosts labeled, markers missed, neighbours swapped.
+    # Labels with errors of every kind: ghosts labeled, markers missed, neighbours swapped,
+    # and a marker given the wandering label 3 (whose own marker is missed) while its label
+    # goes missing.
     pred = truth.copy()
-    for t in rng.choice(80, 30, replace=False):
+    given_3 = []
+    for t in rng.choice(80, 36, replace=False):
         idx = np.arange(offsets[t], offsets[t + 1])
-        real, ghost = idx[truth[idx] >= 0], idx[truth[idx] < 0]
-        kind = rng.integers(3)
+        real, ghost = idx[(truth[idx] >= 0) & (truth[idx] != 3)], idx[truth[idx] < 0]
+        kind = rng.integers(4)
         if kind == 0:
             pred[ghost[0]], pred[real[0]] = pred[real[0]], -1
         elif kind == 1:
             pred[real[:2]] = -1
-        else:
+        elif kind == 2:
             pred[real[0]], pred[real[1]] = pred[real[1]], pred[real[0]]
-    for check in (RigidCheck(min_frames=20), RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20, passes=1),
+        else:
+            pred[idx[truth[idx] == 3]] = -1
+            pred[real[0]] = 3
+            given_3.append(real[0])
+    for check in (RigidCheck(min_frames=20), RigidCheck(min_frames=20, fill_from_unchecked=False),
+                  RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20, passes=1),
                   RigidCheck(margin=1.0, accept=0.05, min_frames=20, sample_frames=40, passes=2, swap_above=np.inf),
                   RigidCheck(min_frames=20, swap_above=0.0, swap_gain=0.9, passes=1)):
         got = check_labels(points, offsets, pred, 16, check)
         want = check_labels_naive(points, offsets, pred, 16, check)
         np.testing.assert_array_equal(got, want)
         assert _one_point_per_label_and_frame(got, offsets)
-        # The rules are exercised: some labels dropped, some filled, some exchanged.
+        # The rules are exercised: some labels dropped, some filled, some exchanged, and
+        # (fill_from_unchecked) some points taken from the unchecked label 3.
         assert ((got == -1) & (pred >= 0)).any() and ((got >= 0) & (pred == -1)).any()
         assert ((got >= 0) & (pred >= 0) & (got != pred)).any() or check.swap_above == np.inf
+        assert (got[given_3] != 3).any() == check.fill_from_unchecked
+
+
+def test_a_missing_label_takes_its_marker_back_from_a_label_nothing_checks(rng):
+    # Label 3 wanders on its segment, so no pair holds it. In every sixth frame its marker
+    # is missed and the marker of label 5 is called 3: label 5, missing, takes it back
+    # (its partners 4, 6, 7 say where it is), and label 3 goes missing there.
+    markers = _wandering(_rigid_take(rng, T=120))
+    points, offsets, truth = _cloud(markers, rng, drop=0.0)
+    keep = np.ones(len(points), bool)
+    for t in range(0, 120, 6):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        keep[idx[truth[idx] == 3]] = False
+    points, truth = points[keep], truth[keep]
+    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
+    pred = truth.copy()
+    frame = np.repeat(np.arange(120), np.diff(offsets))
+    planted = np.nonzero((truth == 5) & (frame % 6 == 0))[0]
+    pred[planted] = 3
+    out = check_labels(points, offsets, pred, 16)
+    np.testing.assert_array_equal(out, truth)
+    assert (out[planted] == 5).all()
+    # Off, nothing can check those labels: they stay as they were.
+    off = check_labels(points, offsets, pred, 16, RigidCheck(fill_from_unchecked=False))
+    np.testing.assert_array_equal(off[planted], 3)
+    # A marker that label 3 holds while no label is missing stays (nothing claims it).
+    np.testing.assert_array_equal(check_labels(points, offsets, truth, 16), truth)
 
 
 def test_check_labels_mends_ghosts_misses_and_swaps(rng):
@@ -372,7 +417,7 @@ def test_check_labels_rejects_bad_input(rng):
                 dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
                 dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5),
                 dict(max_outside=-0.1), dict(max_outside=1.5), dict(max_outside_unvoted=-0.1),
-                dict(max_outside_unvoted=1.5), dict(use_votes=1)):
+                dict(max_outside_unvoted=1.5), dict(use_votes=1), dict(fill_from_unchecked=None)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 

@@ -20,10 +20,12 @@ them), and each labeled point can be tested against them in its own frame:
    neighbours given each other's label);
 3. reject: a point whose residual exceeds `reject` loses its label (a ghost near the
    body taking an occluded marker's label);
-4. fill (_fills): a label missing from a frame goes to an unlabeled point of that
-   frame whose residual over at least three seen partners is under `accept` and
-   clearly the best (the next free point's at least `margin` times larger), each
-   point to at most one label (the one it fits best);
+4. fill (_fills): a label missing from a frame goes to a free point of that frame
+   whose residual over at least three seen partners is under `accept` and clearly the
+   best (the next free point's at least `margin` times larger), each point to at most
+   one label (the one it fits best); free are the unlabeled points and, with
+   `fill_from_unchecked`, those whose label no partner seen in their frame can check
+   (a thumb's label on a hand-back marker while that marker's own label is missing);
 5. again, `passes` rounds in all, each with pairs learned from the labels the round
    before left.
 
@@ -70,6 +72,10 @@ class RigidCheck:
     use_votes: give the check each point's own vote, so that body pairs are tested
         against max_outside on the voted frames (label_batches, check_labels); False:
         every pair on all its frames (the ninth to eleventh releases' check).
+    fill_from_unchecked: the fill may also take a point whose label has no partner seen
+        in its frame (that label then goes missing there): nothing checks such a label,
+        while the missing one's partners say where its marker is. False: unlabeled
+        points only (the ninth to twelfth releases' check).
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
@@ -89,6 +95,7 @@ class RigidCheck:
     swap_gain: float = 0.5
     max_outside_unvoted: float = 0.25
     use_votes: bool = True
+    fill_from_unchecked: bool = True
     passes: int = 3
 
     def __post_init__(self):
@@ -109,6 +116,8 @@ class RigidCheck:
             "swap_gain": (self.swap_gain, "in (0, 1]", 0 < self.swap_gain <= 1),
             "passes": (self.passes, "an int >= 1", isinstance(self.passes, (int, np.integer)) and self.passes >= 1),
             "use_votes": (self.use_votes, "True or False", isinstance(self.use_votes, (bool, np.bool_))),
+            "fill_from_unchecked": (self.fill_from_unchecked, "True or False",
+                                    isinstance(self.fill_from_unchecked, (bool, np.bool_))),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -259,9 +268,14 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
 
 
 def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.ndarray, np.ndarray]:
-    """(point ids, label ids) of the free points that take a missing label (see the module)."""
-    free = np.nonzero(labels < 0)[0]
+    """(point ids, label ids) of the free points that take a missing label (see the module):
+    the unlabeled ones and, with check.fill_from_unchecked, those whose label has no
+    partner seen in their frame."""
     seen_partners = (pairs.valid[None] & np.isfinite(markers[:, pairs.partners, 0])).sum(2)  # (T, N)
+    free = labels < 0
+    if check.fill_from_unchecked:
+        free |= seen_partners[frame, np.maximum(labels, 0)] == 0
+    free = np.nonzero(free)[0]
     missing_t, missing_l = np.nonzero(np.isnan(markers[..., 0]) & (seen_partners >= MIN_FILL_PARTNERS))
     if not len(free) or not len(missing_t):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
