@@ -36,6 +36,8 @@ ABLATIONS = {
     "without the rigid check": dataclasses.replace(_FULL, rigid=None),
     "rigid check without votes (all frames, every pair)": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, use_votes=False)),
+    "rigid check fills from unlabeled points only": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, fill_from_unchecked=False)),
     "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(
