@@ -443,8 +443,9 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
         a, b, c = rng.choice(idx[truth[idx] >= 0], 3, replace=False)
         wrong[a], wrong[b], wrong[c] = truth[b], truth[a], -1
     out = check_labels(points, offsets, wrong, N)
+    # measured: 0.39 and 0.44 of the planted errors stay (0.40 and 0.46 without fill_from_unchecked)
     assert (out != truth).sum() < 0.5 * (wrong != truth).sum()
-    assert _one_point_per_label_and_frame(out, offsets)  # measured: 0.39 and 0.44 (0.40 and 0.46 without fill_from_unchecked)
+    assert _one_point_per_label_and_frame(out, offsets)
 
 
 def test_a_label_given_up_to_a_free_point_leaves_no_trace(rng):
