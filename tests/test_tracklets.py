@@ -1,11 +1,13 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from reference import cluster_tracklets_ref, moving_markers, tracklet_edges_ref, tracklet_labels_ref
 
 from romo.kernels import (build_tracklets, label_candidates, labels_from_candidates, tracklet_edges, tracklet_labels,
                           tracklet_score_sums)
-from romo.labeling.tracklets import (GROUP_SHIFT, MATCH_ITERATIONS, MATCH_MIN_PAIRS, PartMotion, ScorePool, TrackletConfig,
-                                     TrackletStream, _matched_steps)
+from romo.labeling.tracklets import (GROUP_SHIFT, MATCH_ITERATIONS, MATCH_MIN_PAIRS, PartMotion, PartTrackletStreams,
+                                     ScorePool, TrackletConfig, TrackletStream, _matched_steps)
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -355,6 +357,75 @@ def test_stream_keeps_tracklets_whole_across_batches(rng, with_features):
         return sum((frame[ids == t] < 32).any() and (frame[ids == t] >= 32).any() for t in np.unique(ids[ids >= 0]))
 
     assert crossing(whole) >= 5 and crossing(ids) >= 0.7 * crossing(whole)
+
+
+def _subset(pts, off, keep):
+    """The points of `keep` (P,) bool as a take of their own: points, offsets."""
+    frame = np.repeat(np.arange(len(off) - 1), np.diff(off))
+    return pts[keep], np.r_[0, np.cumsum(np.bincount(frame[keep], minlength=len(off) - 1))]
+
+
+@pytest.mark.parametrize("batch", [1, 9, 120])
+def test_part_streams_are_two_streams_each_with_its_window(rng, batch):
+    # Markers 0-5 are fingers (window of 4 frames, 6 cm), the rest body (2 frames, 8 cm):
+    # each group's ids, halved, are those of a TrackletStream of its points alone, pushed
+    # the same batches (in one push: a whole-take clustering).
+    T = 120
+    pts, off, truth = moving_markers(T, 12, rng, n_ghosts=2, drop=0.2, speed=0.004)
+    fingers = (truth >= 0) & (truth < 6)
+    th = np.where(fingers, 0.06, 0.08).astype(np.float32)
+    cfg = TrackletConfig(window_s=2 / 120, hand_window_s=4 / 120, th_pos=0.08, th_pos_hand=0.06, window_growth=0.5)
+    streams = PartTrackletStreams(120.0, cfg)
+    cuts = list(range(0, T, batch)) + [T]
+    ids = np.concatenate([streams.push(*_part(pts, off, t0, t1), None, th[off[t0]:off[t1]], fingers[off[t0]:off[t1]])
+                          for t0, t1 in zip(cuts[:-1], cuts[1:])])
+    for group, keep, window_s in ((0, ~fingers, 2 / 120), (1, fingers, 4 / 120)):
+        sub_pts, sub_off = _subset(pts, off, keep)
+        alone = TrackletStream(120.0, replace(cfg, window_s=window_s))
+        want = np.concatenate([alone.push(*_part(sub_pts, sub_off, t0, t1), None, th[keep][sub_off[t0]:sub_off[t1]])
+                               for t0, t1 in zip(cuts[:-1], cuts[1:])])
+        assert (ids[keep] % 2 == group).all()
+        np.testing.assert_array_equal(ids[keep] // 2, want)
+        if batch == T:
+            W = round(window_s * 120)
+            whole = build_tracklets(sub_pts, sub_off, window=W, th_pos=0.08, th_fet=cfg.th_fet, lam=cfg.lam,
+                                    point_th_pos=th[keep], gap_growth=0.5 / (W - 1))
+            np.testing.assert_array_equal(ids[keep] // 2, whole)
+    # Open: the tracklets of each group's last window (2 and 4 frames).
+    recent = set(ids[off[-3]:][~fingers[off[-3]:]].tolist()) | set(ids[off[-5]:][fingers[off[-5]:]].tolist())
+    assert streams.open_ids.tolist() == sorted(recent)
+    # Every point has an id, and the fingers' tracklets outlast the body markers'.
+    assert (ids >= 0).all()
+    length = lambda sel: np.unique(ids[sel], return_counts=True)[1].mean()  # noqa: E731
+    assert length(fingers) > 1.5 * length((truth >= 6))
+
+
+def test_fingers_window_bridges_a_short_gap():
+    # One finger and one body marker, both still and hidden in frames 5 and 6: with the
+    # fingers' window of 4 frames the finger stays one tracklet, the body marker (2 frames)
+    # breaks; with no window of their own (hand_window_s None) the finger breaks too.
+    pos = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]], np.float32)
+    frames = [pos if t not in (5, 6) else pos[:0] for t in range(12)]
+    pts = np.concatenate(frames)
+    off = np.r_[0, np.cumsum([len(f) for f in frames])]
+    fingers = np.tile([True, False], len(pts) // 2)
+    for hand_window_s, finger_tracklets in ((4 / 120, 1), (None, 2)):
+        cfg = TrackletConfig(window_s=2 / 120, hand_window_s=hand_window_s)
+        ids = PartTrackletStreams(120.0, cfg).push(pts, off, None, None, fingers)
+        assert len(np.unique(ids[fingers])) == finger_tracklets
+        assert len(np.unique(ids[~fingers])) == 2
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: TrackletConfig(hand_window_s=0.0), "hand_window_s"),
+    (lambda: TrackletConfig(hand_window_s=float("inf")), "hand_window_s"),
+    (lambda: PartTrackletStreams(120.0).push(np.zeros((2, 3)), [0, 2], None, None, np.ones(3, bool)), "fingers"),
+    (lambda: PartTrackletStreams(120.0).push(np.zeros((2, 3)), [0, 2], None, None, np.ones(2)), "bool"),
+    (lambda: PartTrackletStreams(120.0).push(np.zeros((2, 3)), [0, 3], None, None, np.ones(2, bool)), "offsets"),
+])
+def test_part_streams_reject_bad_input(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()
 
 
 @pytest.mark.parametrize("split", [False, True])

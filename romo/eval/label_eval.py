@@ -27,8 +27,11 @@ ABLATIONS = {
     "without the feature term (lambda=0)": dataclasses.replace(_FULL, use_features=False),
     "q=1": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=1.0)),
     "q=2": dataclasses.replace(_FULL, tracklets=dataclasses.replace(_FULL.tracklets, q=2.0)),
-    "tracked in world positions (6 cm, 3 mm)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
-        _FULL.tracklets, follow_body=False, follow_hands=False, th_pos=0.06, th_pos_hand=0.003, window_growth=0.0)),
+    "tracked in world positions (6 cm, 3 mm, one window)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
+        _FULL.tracklets, follow_body=False, follow_hands=False, th_pos=0.06, th_pos_hand=0.003, window_growth=0.0,
+        hand_window_s=None)),
+    "fingers tracked in the body's window (1/60 s, 12 mm)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
+        _FULL.tracklets, hand_window_s=None, th_pos_hand=0.012)),
     "hands followed by their labels alone (no matching)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, hand_match_radius=0.0)),
     "one threshold over the edge window (no growth)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(

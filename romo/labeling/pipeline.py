@@ -37,7 +37,7 @@ from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_
                                  to_hand_frame)
 from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
-from romo.labeling.tracklets import PartMotion, ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.tracklets import PartMotion, PartTrackletStreams, ScorePool, TrackletConfig, TrackletStream
 from romo.takes import LabeledTake, RawTake
 
 
@@ -655,8 +655,10 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     parts: (N,) part of each label (0 body, 1 left hand, 2 right hand) or None. A point
     with more than half its label confidence on hand labels is tracked with
     config.tracklets.th_pos_hand instead of th_pos (None: th_pos for every point), in
-    positions that follow its hand (PartMotion) when config.tracklets.follow_hands;
-    the body's points follow the body when config.tracklets.follow_body.
+    positions that follow its hand (PartMotion) when config.tracklets.follow_hands,
+    and with hand_window_s set, in a stream of its own with that edge window
+    (PartTrackletStreams); the body's points follow the body when
+    config.tracklets.follow_body.
 
     With config.resolve_sides, each batch's confidences first go through
     sides.resolve_sides (the pairs of `names` it knows; none: unchanged); then their
@@ -688,7 +690,11 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     dustbin = np.zeros(P, np.float32)
     labels = np.full(P, -1, np.int32)
     ids = np.full(P, -1, np.int64)
-    stream = TrackletStream(raw.rate, config.tracklets) if config.use_tracklets else None
+    # Fingers get their own edge window (TrackletConfig.hand_window_s) in a stream of their own.
+    by_part = config.tracklets.hand_window_s is not None and hand_labels is not None and len(hand_labels) > 0
+    stream = None
+    if config.use_tracklets:
+        stream = (PartTrackletStreams if by_part else TrackletStream)(raw.rate, config.tracklets)
     motion = None
     followed = [k for k, on in ((0, config.tracklets.follow_body), (1, config.tracklets.follow_hands),
                                 (2, config.tracklets.follow_hands)) if on]
@@ -722,7 +728,10 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
                 fingers = c[:, hand_labels].sum(1) > 0.5 * c[:, :N].sum(1)
                 th = np.where(fingers, config.tracklets.th_pos_hand, config.tracklets.th_pos).astype(np.float32)
             track = raw.points[a:b] if motion is None else motion.positions(raw.points[a:b], local, c)
-            ids[a:b] = stream.push(track, local, f if use_f else None, th)
+            if by_part:
+                ids[a:b] = stream.push(track, local, f if use_f else None, th, fingers)
+            else:
+                ids[a:b] = stream.push(track, local, f if use_f else None, th)
             pool.add(ids[a:b], c)
             pool.close_all_but(stream.open_ids)
         elif b > a:

@@ -1,7 +1,7 @@
 """The tracklet stage of labeling, with thresholds that follow the frame rate."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -30,6 +30,28 @@ class TrackletConfig:
         3 mm, 97.65 / 91.71 at 8 mm, 97.66 / 92.08 at 12 mm, 97.66 / 91.94 at 16 mm.
         Finger tracklets on 4 of those takes were 1.9 points long on average (99.5 %
         pure) without it, 145 (99.3 % pure) with it at 12 mm.
+        With the thirteenth release's model and the fingers' own window of 1/30 s
+        (hand_window_s), 16 training-split takes, grasps / procedural fingers, hand F1:
+        96.45 / 93.76 at 13 mm, 96.65 / 94.41 at 14 mm, 96.69 / 94.51 at 15 mm, 96.66 /
+        94.65 at 16 mm, 96.04 / 94.48 at 18 mm (bodies 99.27-99.28 / 99.17-99.19); with
+        the body's window, 95.87 / 93.96 at 15 mm.
+    hand_window_s: seconds, the edge window of the fingers' tracklets (None: window_s;
+        otherwise pipeline.label_batches tracks the fingers' points in a stream of their
+        own, PartTrackletStreams). Most finger errors were short tracklets labeled from
+        their own few votes (16 training-split grasp takes: 6,678 of 8,050 hand errors lay
+        in 889 tracklets labeled other than most of their points' marker, 7.5 points long
+        on average): a finger marker hidden for more than a frame starts a new tracklet.
+        The body's points are better off with the short window: with one window for all,
+        body F1 on those takes fell from 99.26 to 99.25 (grasps) and 99.19 to 99.18
+        (procedural fingers) at 1/40 s, to 99.17 and 99.05 at 1/30 s. With the thirteenth
+        release's model, body / hand F1 on those takes, grasps then procedural: 99.26 /
+        95.82 and 99.19 / 93.74 with the body's window and 12 mm; at 15 mm 99.28 / 96.51
+        and 99.19 / 94.39 at 1/40 s, 99.28 / 96.69 and 99.19 / 94.51 at 1/30 s, 99.28 /
+        96.55 and 99.18 / 93.89 at 1/24 s; on 32 takes 99.04 / 94.97 and 98.86 / 92.79
+        before, 99.06 / 95.56 and 98.85 / 93.42 at 1/30 s and 16 mm. Finger tracklets
+        (those holding a finger's point) on the 16 grasp takes: 4,623, 34.6 points long
+        on average and 98.31 % pure before; 2,368, 67.6 long, 97.48 % pure at 1/30 s and
+        16 mm.
     th_fet: largest 1 - cos between two points' features (ignored without features). At
         12 mm with follow_hands (16 training-split takes): 97.66 / 92.08 at 0.5,
         97.73 / 92.19 at 0.75, 97.73 / 92.28 at 1, 97.73 / 92.30 at 2 (no threshold);
@@ -99,7 +121,7 @@ class TrackletConfig:
 
     window_s: float = 1.0 / 60.0
     th_pos: float = 0.05
-    th_pos_hand: float = 0.012
+    th_pos_hand: float = 0.016
     th_fet: float = 1.0
     lam: float = 0.2
     q: float = 0.0
@@ -109,12 +131,15 @@ class TrackletConfig:
     hand_match_radius: float = 0.045
     window_growth: float = 0.5
     share_prior_s: float | None = 0.125
+    hand_window_s: float | None = 1.0 / 30.0
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
                 and self.q >= 0 and self.hand_match_radius >= 0 and self.window_growth >= 0):
             raise ValueError("TrackletConfig: expected window_s, th_pos, th_pos_hand > 0 and th_fet, lam, q >= 0 "
                              f"and hand_match_radius, window_growth >= 0, got {self}")
+        if self.hand_window_s is not None and not (0 < self.hand_window_s < np.inf):
+            raise ValueError(f"TrackletConfig.hand_window_s: expected None or > 0 seconds, got {self.hand_window_s!r}")
         if self.share_prior_s is not None and not (0 <= self.share_prior_s < np.inf):
             raise ValueError(f"TrackletConfig.share_prior_s: expected None or >= 0 seconds, got {self.share_prior_s!r}")
 
@@ -363,6 +388,44 @@ class TrackletStream:
         self._th = all_th[start:]
         self._features = None if all_features is None else all_features[start:]
         return ids[n_fixed:]
+
+
+class PartTrackletStreams:
+    """Two TrackletStreams side by side, one for the body's points and one for the
+    fingers' (each point's group given per push), so that each has its own edge window:
+    TrackletConfig.window_s for the body, hand_window_s (None: window_s) for the fingers.
+    The two groups never share a tracklet; ids are 2 i for the body stream's tracklet i
+    and 2 i + 1 for the fingers' (unique over the take, increasing with i)."""
+
+    def __init__(self, rate: float, config: TrackletConfig = TrackletConfig()):
+        hand = config if config.hand_window_s is None else replace(config, window_s=config.hand_window_s)
+        self.streams = (TrackletStream(rate, config), TrackletStream(rate, hand))
+
+    @property
+    def open_ids(self) -> np.ndarray:
+        """Ids of the tracklets that can still grow, in both groups (sorted)."""
+        return np.sort(np.concatenate([2 * s.open_ids + g for g, s in enumerate(self.streams)]))
+
+    def push(self, points: np.ndarray, offsets: np.ndarray, features: np.ndarray | None,
+             point_th_pos: np.ndarray | None, fingers: np.ndarray) -> np.ndarray:
+        """The tracklet ids (P,) of the next frames' points, as TrackletStream.push, with
+        fingers (P,) bool: the points tracked in the fingers' stream."""
+        points = np.asarray(points, np.float32)
+        offsets = np.asarray(offsets, np.int64)
+        P = len(points)
+        if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != P or (np.diff(offsets) < 0).any():
+            raise ValueError(f"offsets: expected (T + 1,) non-decreasing from 0 to P = {len(points)}")
+        fingers = np.asarray(fingers)
+        if fingers.dtype != bool or fingers.shape != (P,):
+            raise ValueError(f"fingers: expected a bool array of shape ({P},), got {fingers.dtype} {fingers.shape}")
+        frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+        ids = np.empty(P, np.int64)
+        for g, (stream, sel) in enumerate(zip(self.streams, (~fingers, fingers))):
+            off = np.r_[0, np.cumsum(np.bincount(frame[sel], minlength=len(offsets) - 1))].astype(np.int64)
+            got = stream.push(points[sel], off, None if features is None else features[sel],
+                              None if point_th_pos is None else np.asarray(point_th_pos)[sel])
+            ids[sel] = np.where(got >= 0, 2 * got + g, -1)
+        return ids
 
 
 class ScorePool:
