@@ -645,6 +645,38 @@ def test_finger_points_are_tracked_with_their_own_threshold():
     assert (out.point_labels.reshape(10, 4)[:, 1:] == [56, 57, 58]).all()
 
 
+def test_a_finger_hidden_for_two_frames_keeps_its_tracklet_and_label():
+    # Finger marker 53 is seen in frames 0-9, hidden in 10-11 and back in 12-14, where
+    # the net votes 54 for it; three still markers of the same hand (56-58) give the
+    # hand's motion. With the fingers' window (1/30 s: 4 frames at 120 Hz) the marker
+    # stays one tracklet and its ten right votes carry it; in the body's window (2
+    # frames) its return starts a tracklet of its own, labeled 54.
+    from romo.labeling.pipeline import labels_from_confidences
+    from romo.labeling.tracklets import TrackletConfig
+
+    names = default_template().layout.names
+    parts = np.asarray(default_template().layout.parts)
+    still = np.array([[0.05, 0, 1], [0.08, 0, 1], [0.11, 0, 1]], np.float32)
+    frames, rows = [], []
+    for t in range(15):
+        seen = t not in (10, 11)
+        frames.append(np.concatenate([[[0.0, 0, 1]], still]) if seen else still)
+        c = np.full((len(frames[-1]), 74), 0.001, np.float32)
+        c[-3:][np.arange(3), [56, 57, 58]] = 0.9
+        if seen:
+            c[0, 53], c[0, 54] = (0.9, 0.001) if t < 10 else (0.3, 0.5)
+        rows.append(c)
+    pts, conf = np.concatenate(frames), np.concatenate(rows)
+    raw = RawTake(pts, np.r_[0, np.cumsum([len(f) for f in frames])].astype(np.int64), 120.0)
+    feats = np.ones((len(pts), 4), np.float32)
+    finger = np.all(pts == [0.0, 0, 1], axis=1)
+    for hand_window_s, returned in ((1 / 30, 53), (None, 54)):
+        cfg = LabelConfig(batch_frames=8, tracklets=TrackletConfig(hand_window_s=hand_window_s))
+        out = labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels
+        assert out[finger].tolist() == [53] * 10 + [returned] * 3
+        assert (out[~finger].reshape(15, 3) == [56, 57, 58]).all()
+
+
 class _CountingLabeler(OracleLabeler):
     """An OracleLabeler that records how many valid points each call got."""
 
