@@ -143,7 +143,7 @@ def _eval_label(args: argparse.Namespace) -> int:
     import pathlib
 
     from romo.data import shared_data_dir
-    from romo.eval.label_eval import ABLATIONS, BASELINE, evaluate, format_table, held_out_takes
+    from romo.eval.label_eval import ABLATIONS, BASELINE, evaluate, format_per_take, format_table, held_out_takes
     from romo.labeling.model import load_model
 
     data = pathlib.Path(args.data) if args.data else shared_data_dir()
@@ -157,10 +157,11 @@ def _eval_label(args: argparse.Namespace) -> int:
     for profile, takes in by_profile.items():
         print(f"# held-out split, profile {profile}: {len(takes)} takes x {args.frames} frames "
               f"({sum(len(t.points) for t in takes)} points){fingers}")
-        results = evaluate(model, takes, template.layout.parts, ABLATIONS)
+        results = evaluate(model, takes, template.layout.parts, ABLATIONS, per_take=True)
         if baseline is not None:
             results.update(evaluate(baseline, takes, template.layout.parts, BASELINE))
-        print(format_table(results), flush=True)
+        print(format_table(results))
+        print(format_per_take(results, next(iter(ABLATIONS))), flush=True)
     return 0
 
 

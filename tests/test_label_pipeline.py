@@ -403,6 +403,8 @@ def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_pat
                 "steady rotations", "SOMA-like"):
         assert row in out
     assert "body F1" in out and "hand F1" in out
+    assert "per take, full (tracklets, features, q=0), body F1: " in out
+    assert "per take, full (tracklets, features, q=0), hand F1: " in out
     assert main(["eval", "label", "--model", str(tiny_model_file), "--data", str(shared_data), "--profiles", "grab",
                  "--takes", "1", "--frames", "40", "--procedural-fingers", "1"]) == 0
     assert "procedural fingers with probability 1" in capsys.readouterr().out
@@ -446,8 +448,18 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     passes = []
     real = label_eval.network_confidences
     monkeypatch.setattr(label_eval, "network_confidences", lambda m, raw, cfg: passes.append(cfg) or real(m, raw, cfg))
-    out = label_eval.evaluate(model, [take, take], default_template().layout.parts)
+    out = label_eval.evaluate(model, [take, take], default_template().layout.parts, per_take=True)
     assert set(out) == set(label_eval.ABLATIONS)
+    # Per take: the same take twice scores as the two pooled.
+    for r in out.values():
+        assert len(r["takes"]) == 2
+        for one in r["takes"]:
+            for part in ("body", "hands"):
+                assert one[part]["f1"] == pytest.approx(r[part]["f1"])
+                assert one[part]["accuracy"] == pytest.approx(r[part]["accuracy"])
+    lines = label_eval.format_per_take(out, "q=1").splitlines()
+    assert len(lines) == 2 and lines[0].startswith("per take, q=1, body F1: ")
+    assert len(lines[1].split(": ")[1].split()) == 2
     # Four network configurations, two takes.
     seen = [(c.hand_steady_s, c.body_steady_s, c.hand_drop_sure_other, c.hand_wrist_weight) for c in passes]
     h, b, w = full.hand_steady_s, full.body_steady_s, full.hand_wrist_weight

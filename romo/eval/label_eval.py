@@ -53,9 +53,11 @@ ABLATIONS = {
 BASELINE = {"SOMA-like: one net, no align/segment, single frame": dataclasses.replace(_FULL, use_tracklets=False)}
 
 
-def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS) -> dict[str, dict[str, dict[str, float]]]:
+def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS, per_take: bool = False) -> dict[str, dict]:
     """{config name: {'body'|'hands'|'all': label_scores}} over the points of all takes
-    (SynthTake with true labels); parts: (N,) part id of each label (0 body, 1/2 hands)."""
+    (SynthTake with true labels); parts: (N,) part id of each label (0 body, 1/2 hands).
+    per_take: also {config name: {'takes': [{'body'|'hands': label_scores} per take]}}, to
+    show how much the takes differ (a few hard takes move the pooled figures)."""
     body = np.nonzero(parts == 0)[0]
     hands = np.nonzero(parts > 0)[0]
     names = tuple(model.marker_names)
@@ -76,6 +78,9 @@ def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS) -> dict[str, di
     for name in configs:
         p = np.concatenate(pred[name])
         out[name] = {"body": label_scores(p, t, body), "hands": label_scores(p, t, hands), "all": label_scores(p, t)}
+        if per_take:
+            out[name]["takes"] = [{"body": label_scores(pi, ti, body), "hands": label_scores(pi, ti, hands)}
+                                  for pi, ti in zip(pred[name], true)]
     return out
 
 
@@ -87,6 +92,14 @@ def format_table(results) -> str:
         lines.append(f"{name:52s} {100 * r['body']['f1']:8.2f} {100 * r['body']['accuracy']:9.2f} "
                      f"{100 * r['hands']['f1']:8.2f} {100 * r['hands']['accuracy']:9.2f} {100 * r['all']['macro_f1']:9.2f}")
     return "\n".join(lines)
+
+
+def format_per_take(results, name: str) -> str:
+    """One line per part: the F1 (x100) of each take under configuration `name`
+    (evaluate with per_take=True)."""
+    takes = results[name]["takes"]
+    return "\n".join(f"per take, {name}, {part} F1: " + " ".join(f"{100 * r[key]['f1']:.2f}" for r in takes)
+                     for part, key in (("body", "body"), ("hand", "hands")))
 
 
 def held_out_takes(data_dir: pathlib.Path, profiles, n_takes: int, frames: int, seed: int = 12345,
