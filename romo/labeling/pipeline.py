@@ -728,10 +728,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
                 fingers = c[:, hand_labels].sum(1) > 0.5 * c[:, :N].sum(1)
                 th = np.where(fingers, config.tracklets.th_pos_hand, config.tracklets.th_pos).astype(np.float32)
             track = raw.points[a:b] if motion is None else motion.positions(raw.points[a:b], local, c)
-            if by_part:
-                ids[a:b] = stream.push(track, local, f if use_f else None, th, fingers)
-            else:
-                ids[a:b] = stream.push(track, local, f if use_f else None, th)
+            groups = (fingers,) if by_part else ()  # PartTrackletStreams: which stream each point goes to
+            ids[a:b] = stream.push(track, local, f if use_f else None, th, *groups)
             pool.add(ids[a:b], c)
             pool.close_all_but(stream.open_ids)
         elif b > a:

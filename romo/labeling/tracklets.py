@@ -203,6 +203,12 @@ def _padded_frames(points: np.ndarray, frame: np.ndarray, n_frames: int) -> np.n
     return out
 
 
+def _check_offsets(offsets: np.ndarray, P: int) -> None:
+    """ValueError unless offsets (int64) are (T + 1,) non-decreasing from 0 to P."""
+    if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != P or (np.diff(offsets) < 0).any():
+        raise ValueError(f"offsets: expected (T + 1,) non-decreasing from 0 to P = {P}")
+
+
 MATCH_ITERATIONS = 2
 MATCH_MIN_PAIRS = 3
 
@@ -300,8 +306,7 @@ class PartMotion:
         P = len(points)
         if points.ndim != 2 or points.shape[1] != 3:
             raise ValueError(f"points: expected shape (P, 3), got {points.shape}")
-        if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != P or (np.diff(offsets) < 0).any():
-            raise ValueError(f"offsets: expected (T + 1,) non-decreasing from 0 to P = {P}")
+        _check_offsets(offsets, P)
         if np.ndim(confidences) != 2 or len(confidences) != P:
             raise ValueError(f"confidences: expected shape ({P}, L + 1), got {np.shape(confidences)}")
         top = max((int(g.max(initial=-1)) for g in self.groups), default=-1)
@@ -413,8 +418,7 @@ class PartTrackletStreams:
         points = np.asarray(points, np.float32)
         offsets = np.asarray(offsets, np.int64)
         P = len(points)
-        if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != P or (np.diff(offsets) < 0).any():
-            raise ValueError(f"offsets: expected (T + 1,) non-decreasing from 0 to P = {len(points)}")
+        _check_offsets(offsets, P)
         fingers = np.asarray(fingers)
         if fingers.dtype != bool or fingers.shape != (P,):
             raise ValueError(f"fingers: expected a bool array of shape ({P},), got {fingers.dtype} {fingers.shape}")
