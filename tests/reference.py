@@ -462,3 +462,27 @@ def random_skeleton(K, rng, dtype=np.float64, max_children=3):
     offsets *= rng.uniform(0.05, 0.4, (K, 1)) / np.linalg.norm(offsets, axis=1, keepdims=True)
     offsets[0] = rng.normal(size=3) * 0.1
     return np.array(parents, np.int64), offsets.astype(dtype)
+
+
+def split_ambiguous_links_ref(points, offsets, ids, ratio, first=0):
+    """Plain loops for romo.labeling.tracklets.split_ambiguous_links: walk each tracklet
+    (ascending id) through its frames; a point at index >= first whose distance to the
+    tracklet's previous point p exceeds |x_j - x_p| / ratio for another point j of its
+    frame starts a new id (max(ids) + 1 onwards, in that walking order)."""
+    frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    out = np.array(ids, np.int64).copy()
+    next_id = int(np.max(ids)) + 1
+    for k in sorted(set(int(i) for i in ids if i >= 0)):
+        members = sorted(np.nonzero(ids == k)[0], key=lambda i: frame[i])
+        current = k
+        for p, i in zip(members[:-1], members[1:]):
+            if i >= first:
+                own = np.linalg.norm(points[i].astype(np.float64) - points[p])
+                a, b = offsets[frame[i]], offsets[frame[i] + 1]
+                alt = min((np.linalg.norm(points[j].astype(np.float64) - points[p]) for j in range(a, b) if j != i),
+                          default=np.inf)
+                if alt < ratio * own:
+                    current = next_id
+                    next_id += 1
+            out[i] = current
+    return out

@@ -689,6 +689,43 @@ def test_a_finger_hidden_for_two_frames_keeps_its_tracklet_and_label():
         assert (out[~finger].reshape(15, 3) == [56, 57, 58]).all()
 
 
+def test_a_finger_tracklet_is_cut_where_positions_contradict_its_link():
+    # Finger marker 53 is seen in frames 0-9 (votes 53). From frame 10 it is gone and two
+    # points stay: one 2 mm from its place (features unlike its own, votes 55) and one
+    # 10 mm away (its features, votes 54). The features carry the tracklet on to the far
+    # point, whose 15 votes would then outweigh the marker's 10; the cut at that link
+    # (TrackletConfig.hand_split_ratio) leaves the marker its own label.
+    from romo.labeling.pipeline import labels_from_confidences
+    from romo.labeling.tracklets import TrackletConfig
+
+    names = default_template().layout.names
+    parts = np.asarray(default_template().layout.parts)
+    still = np.array([[0.05, 0, 1], [0.08, 0, 1], [0.11, 0, 1]], np.float32)
+    f1, f2 = np.eye(4, dtype=np.float32)[:2]
+    frames, rows, feats = [], [], []
+    for t in range(25):
+        moving = [[0.0, 0, 1]] if t < 10 else [[0.002, 0, 1], [0.0, 0.010, 1]]
+        frames.append(np.concatenate([np.array(moving, np.float32), still]))
+        c = np.full((len(frames[-1]), 74), 0.001, np.float32)
+        c[-3:][np.arange(3), [56, 57, 58]] = 0.9
+        if t < 10:
+            c[0, 53] = 0.9
+        else:
+            c[0, 55], c[1, 54] = 0.9, 0.9
+        rows.append(c)
+        feats.append(np.stack([f1] if t < 10 else [f2, f1]))
+        feats[-1] = np.concatenate([feats[-1], np.tile(f1, (3, 1))])
+    pts, conf, feats = np.concatenate(frames), np.concatenate(rows), np.concatenate(feats)
+    raw = RawTake(pts, np.r_[0, np.cumsum([len(f) for f in frames])].astype(np.int64), 120.0)
+    marker = np.all(pts == [0.0, 0, 1], axis=1)
+    near, far = np.all(pts == [0.002, 0, 1], axis=1), np.all(pts == [0.0, 0.010, 1], axis=1)
+    for ratio, first in ((0.5, 53), (None, 54)):
+        cfg = LabelConfig(batch_frames=8, tracklets=TrackletConfig(hand_split_ratio=ratio))
+        out = labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels
+        assert out[marker].tolist() == [first] * 10
+        assert (out[far] == 54).all() and (out[near] == 55).all()
+
+
 class _CountingLabeler(OracleLabeler):
     """An OracleLabeler that records how many valid points each call got."""
 

@@ -2,12 +2,13 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from reference import cluster_tracklets_ref, moving_markers, tracklet_edges_ref, tracklet_labels_ref
+from reference import (cluster_tracklets_ref, moving_markers, split_ambiguous_links_ref, tracklet_edges_ref,
+                       tracklet_labels_ref)
 
 from romo.kernels import (build_tracklets, label_candidates, labels_from_candidates, tracklet_edges, tracklet_labels,
                           tracklet_score_sums)
 from romo.labeling.tracklets import (GROUP_SHIFT, MATCH_ITERATIONS, MATCH_MIN_PAIRS, PartMotion, PartTrackletStreams,
-                                     ScorePool, TrackletConfig, TrackletStream, _matched_steps)
+                                     ScorePool, TrackletConfig, TrackletStream, _matched_steps, split_ambiguous_links)
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -381,7 +382,7 @@ def test_part_streams_are_two_streams_each_with_its_window(rng, batch):
                           for t0, t1 in zip(cuts[:-1], cuts[1:])])
     for group, keep, window_s in ((0, ~fingers, 2 / 120), (1, fingers, 4 / 120)):
         sub_pts, sub_off = _subset(pts, off, keep)
-        alone = TrackletStream(120.0, replace(cfg, window_s=window_s))
+        alone = TrackletStream(120.0, replace(cfg, window_s=window_s), cfg.hand_split_ratio if group else None)
         want = np.concatenate([alone.push(*_part(sub_pts, sub_off, t0, t1), None, th[keep][sub_off[t0]:sub_off[t1]])
                                for t0, t1 in zip(cuts[:-1], cuts[1:])])
         assert (ids[keep] % 2 == group).all()
@@ -390,6 +391,8 @@ def test_part_streams_are_two_streams_each_with_its_window(rng, batch):
             W = round(window_s * 120)
             whole = build_tracklets(sub_pts, sub_off, window=W, th_pos=0.08, th_fet=cfg.th_fet, lam=cfg.lam,
                                     point_th_pos=th[keep], gap_growth=0.5 / (W - 1))
+            if group:  # the fingers' stream cuts its ambiguous links
+                whole = split_ambiguous_links_ref(sub_pts, sub_off, whole, cfg.hand_split_ratio)
             np.testing.assert_array_equal(ids[keep] // 2, whole)
     # Open: the tracklets of each group's last window (2 and 4 frames).
     recent = set(ids[off[-3]:][~fingers[off[-3]:]].tolist()) | set(ids[off[-5]:][fingers[off[-5]:]].tolist())
@@ -416,7 +419,61 @@ def test_fingers_window_bridges_a_short_gap():
         assert len(np.unique(ids[~fingers])) == 2
 
 
+@pytest.mark.parametrize("ratio", [0.7, 1.0, 2.0])
+@pytest.mark.parametrize("first", [0, 15])
+def test_split_ambiguous_links_matches_reference(rng, ratio, first):
+    # Markers a few cm apart that move about 1 cm a frame, and noisy features: many links
+    # are ambiguous; the vectorised cut equals the plain loops, float32 and float64 alike.
+    pts, off, truth = moving_markers(40, 10, rng, n_ghosts=1, drop=0.2, speed=0.01, extent=(0.03, 0.03, 0.03))
+    ids = build_tracklets(pts, off, noisy_features(truth, rng, noise=1.0), window=3, th_pos=0.04, th_fet=1.0, lam=0.3)
+    for dtype in (np.float32, np.float64):
+        got = split_ambiguous_links(pts.astype(dtype), np.diff(off), ids, ratio, first)
+        want = split_ambiguous_links_ref(pts.astype(np.float32), off, ids, ratio, first)
+        np.testing.assert_array_equal(got, want)
+    assert (got != ids).any()  # the case is not vacuous
+    np.testing.assert_array_equal(got[:first], ids[:first])
+    # Each piece stays within one tracklet of the input, and a cut never joins two.
+    for k in np.unique(got):
+        assert len(np.unique(ids[got == k])) == 1
+
+
+def _stepping_tracklet():
+    """A marker A still at the origin for frames 0-2 (features f1); from frame 3 on it is
+    gone and two points stay still: B 2 mm from A's place (features f2, orthogonal) and C
+    10 mm away (f1). By the features C continues A (edge 10 mm + 0 against B's
+    2 mm + lam); by positions B lies 5 times closer to A's last point than C does."""
+    f1, f2 = np.eye(4, dtype=np.float32)[:2]
+    pts, feats, counts = [], [], []
+    for t in range(6):
+        here = [([0.0, 0, 0], f1)] if t < 3 else [([0.002, 0, 0], f2), ([0.0, 0.010, 0], f1)]
+        pts += [p for p, _ in here]
+        feats += [f for _, f in here]
+        counts.append(len(here))
+    return np.array(pts, np.float32), np.r_[0, np.cumsum(counts)].astype(np.int64), np.array(feats)
+
+
+@pytest.mark.parametrize("cut_at", [6, 3, 2])
+def test_stream_cuts_a_link_that_positions_contradict(cut_at):
+    pts, off, feats = _stepping_tracklet()
+    a, c = [0, 1, 2], [4, 6, 8]  # A's points, C's
+    cfg = TrackletConfig(window_s=2 / 120, th_pos=0.05, lam=0.2, follow_body=False, window_growth=0.0)
+    for ratio in (None, 0.5):
+        stream = TrackletStream(120.0, cfg, ratio)
+        ids = np.concatenate([stream.push(pts[off[t0]:off[t1]], off[t0:t1 + 1] - off[t0], feats[off[t0]:off[t1]])
+                              for t0, t1 in ((0, cut_at), (cut_at, 6)) if t1 > t0])
+        assert len(set(ids[a])) == 1 and len(set(ids[c])) == 1
+        assert (ids[c[0]] == ids[a[0]]) == (ratio is None)
+        assert len(set(ids[[3, 5, 7]])) == 1 and ids[3] not in set(ids[a + c])  # B is a tracklet of its own
+        assert stream.n_tracklets == int(ids.max()) + 1
+
+
 @pytest.mark.parametrize("call, match", [
+    (lambda: TrackletConfig(hand_split_ratio=0.0), "hand_split_ratio"),
+    (lambda: TrackletConfig(hand_split_ratio=float("nan")), "hand_split_ratio"),
+    (lambda: TrackletStream(120.0, split_ratio=-1.0), "split_ratio"),
+    (lambda: split_ambiguous_links(np.zeros((3, 3)), [1, 1], np.zeros(3), 0.5), "counts"),
+    (lambda: split_ambiguous_links(np.zeros((3, 2)), [3], np.zeros(3), 0.5), "points"),
+    (lambda: split_ambiguous_links(np.zeros((3, 3)), [3], np.zeros(3), 0.0), "ratio"),
     (lambda: TrackletConfig(hand_window_s=0.0), "hand_window_s"),
     (lambda: TrackletConfig(hand_window_s=float("inf")), "hand_window_s"),
     (lambda: PartTrackletStreams(120.0).push(np.zeros((2, 3)), [0, 2], None, None, np.ones(3, bool)), "fingers"),

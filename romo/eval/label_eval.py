@@ -32,6 +32,8 @@ ABLATIONS = {
         hand_window_s=None)),
     "fingers tracked in the body's window (1/60 s, 12 mm)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, hand_window_s=None, th_pos_hand=0.012)),
+    "fingers' ambiguous links kept (no split)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
+        _FULL.tracklets, hand_split_ratio=None)),
     "hands followed by their labels alone (no matching)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, hand_match_radius=0.0)),
     "one threshold over the edge window (no growth)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(

@@ -52,6 +52,23 @@ class TrackletConfig:
         (those holding a finger's point) on the 16 grasp takes: 4,623, 34.6 points long
         on average and 98.31 % pure before; 2,368, 67.6 long, 97.48 % pure at 1/30 s and
         16 mm.
+    hand_split_ratio: in the fingers' stream (hand_window_s set), a point starts a new
+        tracklet where another point of its frame lies closer than hand_split_ratio times
+        its own distance to the tracklet's previous point (TrackletStream's split_ratio):
+        the greedy clustering took a link that positions alone contradict, and a
+        tracklet that steps there from one finger's marker to the next takes one label
+        for both. None: never. On 8 training-split grasp takes (fourteenth release),
+        507 of 76,902 finger links stepped from one marker to another, 467 of them with
+        both markers seen in both frames (two fingertips 9.5 mm apart, median); the
+        test flags 80 links at 0.5, 48 of them such steps, and 492 at 1 (197 steps).
+        Body / hand F1 on 16 training-split takes, grasps then procedural fingers:
+        99.28 / 96.66 and 99.18 / 94.65 without it; 99.27 / 96.93 and 99.18 / 94.64 at
+        0.4, 99.27 / 96.94 and 99.18 / 94.69 at 0.5, 99.27 / 97.05 and 99.17 / 94.46 at
+        0.6, 99.27 / 97.06 and 99.18 / 94.57 at 0.7, 99.27 / 96.84 and 99.19 / 94.62 at
+        1; on 32 takes 99.06 / 95.56 and 98.85 / 93.42 without it, 99.06 / 95.76 and
+        98.85 / 93.55 at 0.5, 99.06 / 95.87 and 98.85 / 93.50 at 0.6 (cut after
+        clustering the whole take; 0.5 was measured in the stream too). The test is a
+        ratio of distances: it does not depend on the frame rate.
     th_fet: largest 1 - cos between two points' features (ignored without features). At
         12 mm with follow_hands (16 training-split takes): 97.66 / 92.08 at 0.5,
         97.73 / 92.19 at 0.75, 97.73 / 92.28 at 1, 97.73 / 92.30 at 2 (no threshold);
@@ -132,6 +149,7 @@ class TrackletConfig:
     window_growth: float = 0.5
     share_prior_s: float | None = 0.125
     hand_window_s: float | None = 1.0 / 30.0
+    hand_split_ratio: float | None = 0.5
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
@@ -140,6 +158,8 @@ class TrackletConfig:
                              f"and hand_match_radius, window_growth >= 0, got {self}")
         if self.hand_window_s is not None and not (0 < self.hand_window_s < np.inf):
             raise ValueError(f"TrackletConfig.hand_window_s: expected None or > 0 seconds, got {self.hand_window_s!r}")
+        if self.hand_split_ratio is not None and not (0 < self.hand_split_ratio < np.inf):
+            raise ValueError(f"TrackletConfig.hand_split_ratio: expected None or > 0, got {self.hand_split_ratio!r}")
         if self.share_prior_s is not None and not (0 <= self.share_prior_s < np.inf):
             raise ValueError(f"TrackletConfig.share_prior_s: expected None or >= 0 seconds, got {self.share_prior_s!r}")
 
@@ -323,6 +343,55 @@ class PartMotion:
         return out.astype(np.float32)
 
 
+def split_ambiguous_links(points: np.ndarray, counts: np.ndarray, ids: np.ndarray, ratio: float, first: int = 0,
+                          next_id: int | None = None) -> np.ndarray:
+    """Tracklet ids (P,) with each tracklet cut before every point i (index >= first) whose
+    link from the tracklet's previous point p is ambiguous: another point of i's frame
+    lies closer to p than ratio x |x_i - x_p|. From such a point on, the tracklet's
+    points take a new id (next_id, next_id + 1, ...; default max(ids) + 1), in the order
+    of their tracklets' ids and frames. points (P, 3) metres in frame order, counts
+    (F,) points per frame, ids (P,) as kernels.build_tracklets gives them (-1: none)."""
+    points = np.asarray(points, np.float32)
+    counts = np.asarray(counts, np.int64)
+    ids = np.asarray(ids, np.int64)
+    P = len(points)
+    if not (0 < ratio < np.inf):
+        raise ValueError(f"ratio: expected > 0, got {ratio!r}")
+    if points.shape != (P, 3) or ids.shape != (P,) or counts.ndim != 1 or counts.sum() != P or (counts < 0).any():
+        raise ValueError(f"expected points (P, 3), ids (P,) and counts (F,) >= 0 summing to P, got "
+                         f"{points.shape}, {ids.shape} and {counts.shape} (sum {counts.sum()})")
+    frame = np.repeat(np.arange(len(counts)), counts)
+    real = np.nonzero(ids >= 0)[0]
+    order = real[np.lexsort((frame[real], ids[real]))]  # by tracklet, then frame
+    same = ids[order[1:]] == ids[order[:-1]]
+    cur, prev = order[1:][same], order[:-1][same]
+    keep = cur >= first
+    cur, prev = cur[keep], prev[keep]
+    if not len(cur):
+        return ids
+    own = np.linalg.norm(points[cur] - points[prev], axis=1)
+    # Distances from p to every point of i's frame (frames padded with far points), i's own left out.
+    start = np.r_[0, np.cumsum(counts)[:-1]]
+    slot = np.arange(P) - start[frame]
+    padded = np.full((len(counts), int(counts.max()), 3), np.inf, np.float32)
+    padded[frame, slot] = points
+    d = np.linalg.norm(padded[frame[cur]] - points[prev][:, None], axis=2)
+    d[np.arange(len(cur)), slot[cur]] = np.inf
+    cut = np.zeros(P, bool)
+    cut[cur[d.min(1) < ratio * own]] = True
+    if not cut.any():
+        return ids
+    c = cut[order]
+    group = np.cumsum(np.r_[True, ~same]) - 1
+    cum = np.cumsum(c)
+    piece = cum - (cum - c)[np.r_[True, ~same]][group]  # cuts so far within the tracklet
+    out = ids.copy()
+    moved = piece > 0
+    _, new = np.unique(np.stack([group[moved], piece[moved]], 1), axis=0, return_inverse=True)
+    out[order[moved]] = (int(ids.max()) + 1 if next_id is None else next_id) + new.ravel()
+    return out
+
+
 class TrackletStream:
     """Tracklets of a take built frame batch by frame batch, with bounded memory.
 
@@ -333,7 +402,13 @@ class TrackletStream:
     at a boundary, two tracklets that both reach back before it are not merged there.
     """
 
-    def __init__(self, rate: float, config: TrackletConfig = TrackletConfig()):
+    def __init__(self, rate: float, config: TrackletConfig = TrackletConfig(), split_ratio: float | None = None):
+        """split_ratio: a pushed point whose distance to its tracklet's previous point is
+        over 1 / split_ratio times that previous point's distance to another point of the
+        pushed point's frame starts a new tracklet (split_ambiguous_links); None: never."""
+        if split_ratio is not None and not (0 < split_ratio < np.inf):
+            raise ValueError(f"split_ratio: expected None or > 0, got {split_ratio!r}")
+        self.split_ratio = split_ratio
         self.config = config
         self.window = config.window(rate)
         self.gap_growth = config.growth_per_frame(rate)
@@ -385,6 +460,9 @@ class TrackletStream:
         ids = kernels.build_tracklets(all_points, all_offsets, all_features, window=self.window, th_pos=c.th_pos,
                                       th_fet=c.th_fet, lam=c.lam, fixed_ids=self._ids, first_new_id=self.n_tracklets,
                                       point_th_pos=all_th, gap_growth=self.gap_growth)
+        if self.split_ratio is not None:
+            ids = split_ambiguous_links(all_points, counts, ids, self.split_ratio, n_fixed,
+                                        max(self.n_tracklets, int(ids.max(initial=-1)) + 1))
         self.n_tracklets = max(self.n_tracklets, int(ids.max(initial=-1)) + 1)
         # Keep the last `window` frames for the next push.
         keep_frames = min(self.window, len(counts))
@@ -399,12 +477,13 @@ class PartTrackletStreams:
     """Two TrackletStreams side by side, one for the body's points and one for the
     fingers' (each point's group given per push), so that each has its own edge window:
     TrackletConfig.window_s for the body, hand_window_s (None: window_s) for the fingers.
+    The fingers' stream also cuts its ambiguous links (TrackletConfig.hand_split_ratio).
     The two groups never share a tracklet; ids are 2 i for the body stream's tracklet i
     and 2 i + 1 for the fingers' (unique over the take, increasing with i)."""
 
     def __init__(self, rate: float, config: TrackletConfig = TrackletConfig()):
         hand = config if config.hand_window_s is None else replace(config, window_s=config.hand_window_s)
-        self.streams = (TrackletStream(rate, config), TrackletStream(rate, hand))
+        self.streams = (TrackletStream(rate, config), TrackletStream(rate, hand, config.hand_split_ratio))
 
     @property
     def open_ids(self) -> np.ndarray:
