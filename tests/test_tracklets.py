@@ -480,7 +480,7 @@ def test_stream_cuts_a_link_that_positions_contradict(cut_at):
     (lambda: PartTrackletStreams(120.0).push(np.zeros((2, 3)), [0, 2], None, None, np.ones(2)), "bool"),
     (lambda: PartTrackletStreams(120.0).push(np.zeros((2, 3)), [0, 3], None, None, np.ones(2, bool)), "offsets"),
 ])
-def test_part_streams_reject_bad_input(call, match):
+def test_streams_and_cuts_reject_bad_input(call, match):
     with pytest.raises(ValueError, match=match):
         call()
 

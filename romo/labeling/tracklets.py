@@ -370,25 +370,22 @@ def split_ambiguous_links(points: np.ndarray, counts: np.ndarray, ids: np.ndarra
     if not len(cur):
         return ids
     own = np.linalg.norm(points[cur] - points[prev], axis=1)
-    # Distances from p to every point of i's frame (frames padded with far points), i's own left out.
-    start = np.r_[0, np.cumsum(counts)[:-1]]
-    slot = np.arange(P) - start[frame]
-    padded = np.full((len(counts), int(counts.max()), 3), np.inf, np.float32)
-    padded[frame, slot] = points
-    d = np.linalg.norm(padded[frame[cur]] - points[prev][:, None], axis=2)
+    # Distances from p to every point of i's frame (padding rows: inf), i's own left out.
+    d = np.linalg.norm(_padded_frames(points, frame, len(counts))[frame[cur]] - points[prev][:, None], axis=2)
+    d[np.isnan(d)] = np.inf
+    slot = np.arange(P) - np.r_[0, np.cumsum(counts)[:-1]][frame]
     d[np.arange(len(cur)), slot[cur]] = np.inf
     cut = np.zeros(P, bool)
     cut[cur[d.min(1) < ratio * own]] = True
     if not cut.any():
         return ids
+    # Along `order` a cut starts a new piece, and every point after it in its tracklet follows.
     c = cut[order]
-    group = np.cumsum(np.r_[True, ~same]) - 1
+    start = np.r_[True, ~same]
     cum = np.cumsum(c)
-    piece = cum - (cum - c)[np.r_[True, ~same]][group]  # cuts so far within the tracklet
+    moved = cum > (cum - c)[start][np.cumsum(start) - 1]  # a cut at or before it in its tracklet
     out = ids.copy()
-    moved = piece > 0
-    _, new = np.unique(np.stack([group[moved], piece[moved]], 1), axis=0, return_inverse=True)
-    out[order[moved]] = (int(ids.max()) + 1 if next_id is None else next_id) + new.ravel()
+    out[order[moved]] = (int(ids.max()) + 1 if next_id is None else next_id) + np.cumsum(c[moved]) - 1
     return out
 
 
