@@ -200,6 +200,27 @@ def test_ghost_counts_as_configured(template):
     assert (d > 0.0099).all() or len(ghosts) == 3
 
 
+@pytest.mark.shared_data
+def test_near_duplicates_ride_only_on_visible_markers(template, stats):
+    prof = CorruptionProfile(body_occlusion=0.3, hand_occlusion=0.3, jitter=0, duplicate_rate=3.0, reflection_rate=0,
+                             static_ghosts=0, slip_events=0, rotate="none", volume=0)
+    T = 10000
+    take = make_take(template, still_motion(T), prof, seed=3, body_stats=stats[0], hand_stats=stats[1], sample_actor=False)
+    assert 0.2 < 1 - take.visible.mean() < 0.4
+    # Anchors are drawn uniformly, so the frames where they are hidden carry no duplicate: about
+    # 30 % fewer than the rate (within 10 %: seeds 0-5 gave 0.95-1.05 of it; ghosts on hidden
+    # markers too would give 1.4).
+    g = take.ghosts_per_frame()
+    expected = prof.duplicate_rate * take.visible.mean()
+    assert abs(g.mean() - expected) < 0.1 * expected
+    frame = np.repeat(np.arange(T), np.diff(take.offsets))
+    ghost = take.labels < 0
+    seen = np.where(take.visible[..., None], take.markers, np.nan)[frame[ghost]]  # (G, N, 3), no jitter
+    d = np.linalg.norm(take.points[ghost][:, None] - seen, axis=-1)  # NaN for hidden markers
+    on_a_visible_marker = ((d >= 0.01 - 1e-5) & (d <= 0.03 + 1e-5)).any(1)
+    assert ghost.sum() > 5000 and on_a_visible_marker.all()
+
+
 def test_jitter_swaps_and_per_frame_rotation(template):
     prof = CorruptionProfile(body_occlusion=0, hand_occlusion=0, duplicate_rate=0, reflection_rate=0, static_ghosts=0,
                              slip_events=0, swap_events=20.0, rotate="frame", volume=1.0).with_jitter("1cm")

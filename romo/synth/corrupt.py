@@ -17,7 +17,9 @@ class CorruptionProfile:
     body_occlusion, hand_occlusion: target mean missing rate of body and finger markers
         (None: the real statistics' own rates; 0: none).
     jitter: metres, uniform positional noise in [-jitter, jitter] per axis.
-    duplicate_rate: expected near-duplicate ghosts per frame (1-3 cm from a visible marker).
+    duplicate_rate: expected near-duplicate ghosts per frame (1-3 cm from a marker), before
+        occlusion: a duplicate shows only in the frames its marker is seen, so a profile
+        with missing rate r gives about (1 - r) times this many.
     reflection_rate: expected reflection ghosts per frame (5-30 cm from the body).
     static_ghosts: fixed points in the capture volume for the whole take.
     ghost_duration: mean lifetime of a duplicate or reflection ghost, frames (geometric).
