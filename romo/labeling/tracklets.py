@@ -457,10 +457,10 @@ class TrackletStream:
         ids = kernels.build_tracklets(all_points, all_offsets, all_features, window=self.window, th_pos=c.th_pos,
                                       th_fet=c.th_fet, lam=c.lam, fixed_ids=self._ids, first_new_id=self.n_tracklets,
                                       point_th_pos=all_th, gap_growth=self.gap_growth)
-        if self.split_ratio is not None:
-            ids = split_ambiguous_links(all_points, counts, ids, self.split_ratio, n_fixed,
-                                        max(self.n_tracklets, int(ids.max(initial=-1)) + 1))
         self.n_tracklets = max(self.n_tracklets, int(ids.max(initial=-1)) + 1)
+        if self.split_ratio is not None:
+            ids = split_ambiguous_links(all_points, counts, ids, self.split_ratio, n_fixed, self.n_tracklets)
+            self.n_tracklets = max(self.n_tracklets, int(ids.max(initial=-1)) + 1)
         # Keep the last `window` frames for the next push.
         keep_frames = min(self.window, len(counts))
         start = all_offsets[len(counts) - keep_frames]

@@ -142,7 +142,7 @@ def _raw_cloud(observed, visible, joints, prof: CorruptionProfile, rng):
     T, N, _ = observed.shape
     extra_pts, extra_t = [], []
     # Near-duplicates ride on a visible marker 1-3 cm away; reflections sit 5-30 cm off the body.
-    for rate, lo, hi, needs_anchor in ((prof.duplicate_rate, 0.01, 0.03, True), (prof.reflection_rate, 0.05, 0.30, False)):
+    for rate, lo, hi, seen_only in ((prof.duplicate_rate, 0.01, 0.03, True), (prof.reflection_rate, 0.05, 0.30, False)):
         start, length = ghost_events(rate, prof.ghost_duration, T, rng)
         for s, n in zip(start, length):
             frames = np.arange(max(s, 0), min(s + n, T))
@@ -151,7 +151,7 @@ def _raw_cloud(observed, visible, joints, prof: CorruptionProfile, rng):
             anchor = rng.integers(N)
             off = rng.normal(size=3)
             off *= rng.uniform(lo, hi) / np.linalg.norm(off)
-            if needs_anchor:
+            if seen_only:
                 # A duplicate is a second reconstruction of a marker the cameras see: none
                 # while its marker is hidden (the draws above stay the same either way).
                 frames = frames[visible[frames, anchor]]
