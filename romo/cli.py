@@ -115,7 +115,8 @@ def _label_config(args: argparse.Namespace):
         tracklets = dataclasses.replace(tracklets, follow_body=False, follow_hands=False)
     return dataclasses.replace(config, use_tracklets=not args.single_frame, use_features=not args.no_features,
                                batch_frames=args.batch_frames, tracklets=tracklets,
-                               rigid=None if args.no_rigid else config.rigid, workers=args.workers)
+                               rigid=None if args.no_rigid else config.rigid, workers=args.workers,
+                               turn_guard=None if args.no_turn_guard else config.turn_guard)
 
 
 def _label(args: argparse.Namespace) -> int:
@@ -284,6 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
     lab.add_argument("--q", type=float, help="order of the L-q pooling over a tracklet (default 0: voting)")
     lab.add_argument("--no-follow", action="store_true",
                      help="track in world positions, not in frames that follow the body and each hand")
+    lab.add_argument("--no-turn-guard", action="store_true",
+                     help="keep the body aligner's rotations where they jump (no second opinion from the body net)")
     from romo.labeling.pipeline import LabelConfig
 
     lab.add_argument("--batch-frames", type=int, default=LabelConfig.batch_frames,

@@ -375,7 +375,7 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_p
     assert "no such labeling model" in capsys.readouterr().err
     # the ablations' options
     for options in (["--single-frame"], ["--no-features", "--q", "1", "--no-follow", "--batch-frames", "64", "--no-rigid"],
-                    ["--workers", "1"]):
+                    ["--workers", "1", "--no-turn-guard"]):
         out = tmp_path / "ablation.c3d"
         assert main(["label", str(src), "-o", str(out), "--model", str(tiny_model_file)] + options) == 0
         assert read_c3d(out).n_frames == read_c3d(src).n_frames
@@ -383,6 +383,8 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_p
 
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--no-rigid"])).rigid is None
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d"])).rigid is not None
+    assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d"])).turn_guard is not None
+    assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--no-turn-guard"])).turn_guard is None
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--workers", "3"])).workers == 3
     for bad, message in ((["--q", "-1"], "q >= 0"), (["--batch-frames", "0"], "batch_frames"),
                          (["--workers", "0"], "LabelConfig.workers")):
@@ -441,7 +443,7 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0},
                    {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
                    {"refine_alignment": True}, {"sinkhorn_iters": 5}, {"hand_drop_sure_other": False},
-                   {"hand_wrist_weight": 0.0}):
+                   {"hand_wrist_weight": 0.0}, {"turn_guard": None}):
         assert dataclasses.replace(full, **change).network_stages() != full.network_stages()
     take = still_take()
     model = LabelingModel.untrained(staged=True, hand_aligner=True, sizes={"body": (8, 1), "hand": (8, 1), "segmenter": (8, 1)})
@@ -460,10 +462,11 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     lines = label_eval.format_per_take(out, "q=1").splitlines()
     assert len(lines) == 2 and lines[0].startswith("per take, q=1, body F1: ")
     assert len(lines[1].split(": ")[1].split()) == 2
-    # Four network configurations, two takes.
-    seen = [(c.hand_steady_s, c.body_steady_s, c.hand_drop_sure_other, c.hand_wrist_weight) for c in passes]
-    h, b, w = full.hand_steady_s, full.body_steady_s, full.hand_wrist_weight
-    assert seen == [(h, b, True, w), (0.0, 0.0, True, w), (h, b, False, w), (h, b, True, 0.0)] * 2
+    # Five network configurations, two takes.
+    seen = [(c.hand_steady_s, c.body_steady_s, c.turn_guard, c.hand_drop_sure_other, c.hand_wrist_weight) for c in passes]
+    h, b, g, w = full.hand_steady_s, full.body_steady_s, full.turn_guard, full.hand_wrist_weight
+    assert seen == [(h, b, g, True, w), (0.0, 0.0, g, True, w), (h, b, None, True, w), (h, b, g, False, w),
+                    (h, b, g, True, 0.0)] * 2
 
 
 def test_label_config_rejects_bad_values():
@@ -472,7 +475,8 @@ def test_label_config_rejects_bad_values():
                 {"hand_steady_s": -0.1}, {"hand_steady_s": float("inf")}, {"hand_steady_deg": 181.0},
                 {"body_steady_s": -1.0}, {"body_steady_deg": -1.0}, {"dustbin_weight": 0.0},
                 {"dustbin_weight": float("nan")}, {"hand_wrist_weight": 1.5}, {"hand_wrist_weight": float("nan")},
-                {"refine_min_confidence": 2.0}, {"workers": 0}, {"workers": 1.5}, {"workers": True}):
+                {"refine_min_confidence": 2.0}, {"workers": 0}, {"workers": 1.5}, {"workers": True},
+                {"turn_guard": 60.0}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)
 
@@ -978,3 +982,72 @@ def test_own_votes_are_each_points_arg_max_over_labels_and_weighted_dustbin(rng,
     np.testing.assert_array_equal(got, want)
     assert (got == -1).any() and (got >= 0).any()
     assert own_votes(np.zeros((0, TOP_K), np.int16), np.zeros((0, TOP_K), np.float32), np.zeros(0, np.float32), 1.0).shape == (0,)
+
+
+class _TurnedAligner(torch.nn.Module):
+    """The shipped aligner, with its rotation turned half round about the root's up axis
+    in frames [first, last) of the take (counted over its calls, one batch after another):
+    the back taken for the front, as the aligner does now and then."""
+
+    def __init__(self, inner, first, last):
+        super().__init__()
+        self.inner, self.first, self.last, self.seen = inner, first, last, 0
+
+    def forward(self, points, mask):
+        M = self.inner(points, mask)
+        frame = self.seen + torch.arange(len(points))
+        self.seen += len(points)
+        turned = ((frame >= self.first) & (frame < self.last))[:, None, None]
+        return torch.where(turned, M @ torch.diag(torch.tensor([-1.0, -1.0, 1.0])), M)
+
+
+def test_the_turn_guard_undoes_an_aligner_that_takes_the_back_for_the_front():
+    from romo.labeling.pipeline import body_rotations, network_confidences
+    from romo.labeling.turns import geodesic_deg
+
+    take = still_take(frames=96)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    model = load_model()
+    cfg = LabelConfig(batch_frames=32, workers=1)
+    straight = body_rotations(model, raw, cfg)
+    votes = network_confidences(model, raw, cfg)[0].argmax(1)  # each point alone
+    labels = label_take(raw, model, cfg).point_labels
+    assert (labels == take.labels).mean() > 0.95  # the shipped model labels this take
+    inner = model.aligner
+    runs = {}
+    for name, guard in (("off", None), ("on", cfg.turn_guard)):
+        turned_cfg = dataclasses.replace(cfg, turn_guard=guard)
+        model.aligner = _TurnedAligner(inner, 40, 70)
+        R = body_rotations(model, raw, turned_cfg)
+        model.aligner = _TurnedAligner(inner, 40, 70)
+        v = network_confidences(model, raw, turned_cfg)[0].argmax(1)
+        model.aligner = _TurnedAligner(inner, 40, 70)
+        runs[name] = geodesic_deg(R, straight), v, label_take(raw, model, turned_cfg).point_labels
+    model.aligner = inner
+    frame = np.repeat(np.arange(raw.n_frames), np.diff(raw.offsets))
+    # Batches of 32 frames, each with its steady rotations: the second batch (frames 32-63)
+    # is turned whole, the six turned frames of the third are mended by their neighbours.
+    stretch = (frame >= 32) & (frame < 64)
+    off, v, _ = runs["off"]
+    assert (off[32:64] > 170).all() and (off[:32] < 0.5).all() and (off[64:] < 5).all()
+    assert (v[stretch] == votes[stretch]).mean() < 0.5  # the body seen turned round
+    # The guard: the still actor's rotation before the stretch holds through it (the
+    # aligner's own frame-to-frame noise aside), and the points vote as without the turn.
+    off, v, turned_labels = runs["on"]
+    assert (off < 10).all()
+    assert (v[stretch] == votes[stretch]).mean() > 0.95
+    assert (turned_labels == labels).mean() > 0.99
+
+
+def test_without_jumps_the_turn_guard_changes_nothing():
+    from romo.labeling.pipeline import body_rotations
+
+    take = still_take(frames=48)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    model = load_model()
+    on = body_rotations(model, raw, LabelConfig(batch_frames=16, workers=1))
+    off = body_rotations(model, raw, LabelConfig(batch_frames=16, workers=1, turn_guard=None))
+    np.testing.assert_array_equal(on, off)
+    assert on.shape == (48, 3, 3) and on.dtype == np.float32
+    assert body_rotations(LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}),
+                          RawTake(take.points[:0], np.zeros(1, np.int64), take.rate), LabelConfig()).shape == (0, 3, 3)

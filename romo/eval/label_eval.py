@@ -4,9 +4,9 @@ The networks run once per take and network configuration (LabelConfig.network_st
 the ablations of the stages after them (thumb-side test, tracklets and how they
 follow the parts, labels) work on
 the same confidences and features (labels_from_confidences), so those rows differ
-by those stages alone. The rows without steady rotations, with every routed point in
-the hand nets and without the wrist routing change network stages, so each costs one
-more pass (the last is the full model's again unless the hand net has wrist labels). The SOMA-like baseline (one net over whole, unaligned clouds,
+by those stages alone. The rows without steady rotations, without the turn guard, with
+every routed point in the hand nets and without the wrist routing change network
+stages, so each costs one more pass (the last is the full model's again unless the hand net has wrist labels). The SOMA-like baseline (one net over whole, unaligned clouds,
 single frame) is a separate model, evaluated on the same takes.
 """
 from __future__ import annotations
@@ -49,6 +49,7 @@ ABLATIONS = {
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, split_conflicts=False)),
     "with the thumb-side test (wrist pairs)": dataclasses.replace(_FULL, resolve_sides=True),
     "without steady rotations (aligners)": dataclasses.replace(_FULL, hand_steady_s=0.0, body_steady_s=0.0),
+    "without the turn guard (body aligner)": dataclasses.replace(_FULL, turn_guard=None),
     "hand nets see every routed point": dataclasses.replace(_FULL, hand_drop_sure_other=False),
     "hand nets see no unrouted wrist marker": dataclasses.replace(_FULL, hand_wrist_weight=0.0),
 }

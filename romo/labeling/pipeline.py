@@ -1,7 +1,9 @@
 """The labeling pipeline (RoMo Sec. 3), frame batch by frame batch:
 
 1. centre each frame on its mean; the aligner's rotation (projected onto SO(3); gross
-   errors replaced from the neighbouring frames) turns it into the body's root frame;
+   errors replaced from the neighbouring frames; where it jumps further than a body
+   turns, the body net's second opinion, turns.py) turns it into the body's root frame;
+   these rotations are worked out for the whole take first (body_rotations);
 2. the segmenter gives each point P(body), P(left hand), P(right hand), P(ghost);
 3. the body net labels the body and ghost points (53 labels + dustbin, Sinkhorn in C++);
 4. each hand's frame comes from the hand aligner (the points around the hand's centre, a
@@ -38,6 +40,7 @@ from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_
 from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
 from romo.labeling.tracklets import PartMotion, PartTrackletStreams, ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.turns import TurnGuard, contested_frames, prefer_reference
 from romo.takes import LabeledTake, RawTake
 
 
@@ -95,6 +98,10 @@ class LabelConfig:
     refine_alignment: after a first body pass, fit the root rotation to the waist markers
         the body net found (refine_min_confidence) and run segmentation and body net again
         in the corrected frame (see _root_fit); twice the cost of those two nets.
+    turn_guard: where the body aligner's rotation jumps further between two frames than a
+        body turns, the frames around the jump that disagree with the rotation on its other
+        side are labeled both ways by the segmenter and body net, and keep the rotation the
+        body net is surer under (romo.labeling.turns, body_rotations); None: off.
     """
 
     batch_frames: int = 256
@@ -117,6 +124,7 @@ class LabelConfig:
     workers: int | None = None
     tracklets: TrackletConfig = field(default_factory=TrackletConfig)
     rigid: RigidCheck | None = field(default_factory=RigidCheck)
+    turn_guard: TurnGuard | None = field(default_factory=TurnGuard)
 
     def __post_init__(self):
         checks = {
@@ -143,6 +151,8 @@ class LabelConfig:
             raise ValueError(f"LabelConfig.workers: expected an int >= 1 or None, got {self.workers!r}")
         if self.rigid is not None and not isinstance(self.rigid, RigidCheck):
             raise ValueError(f"LabelConfig.rigid: expected a RigidCheck or None, got {self.rigid!r}")
+        if self.turn_guard is not None and not isinstance(self.turn_guard, TurnGuard):
+            raise ValueError(f"LabelConfig.turn_guard: expected a TurnGuard or None, got {self.turn_guard!r}")
 
     def network_stages(self) -> tuple:
         """The values of every field but those only the labeling stage reads
@@ -288,20 +298,105 @@ def _sure_other(rows: np.ndarray, idx: np.ndarray, weight: np.ndarray, wrist: np
     return _padded_from_body(weight * rows[:, :-1][:, other].max(1) >= SURE_OTHER, idx, slot, mask)
 
 
-def _aligned(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float) -> np.ndarray:
-    """Centred frames (B, n, 3) turned by the inverse of the aligner's rotation (projected
-    onto SO(3)), with its gross errors replaced from the neighbouring frames
-    (steady_rotations, config.body_steady_s at `rate` Hz); unchanged when the model has no aligner."""
-    if model.aligner is None:
-        return pts
+def _aligner_rotations(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float) -> np.ndarray:
+    """(B, 3, 3) the aligner's root rotations of centred frames (B, n, 3), projected onto
+    SO(3), with their gross errors replaced from the neighbouring frames of the batch
+    (steady_rotations, config.body_steady_s at `rate` Hz)."""
     import torch
 
     from romo.nets.align import rotation
 
     with torch.no_grad():
         R = rotation(model.aligner(torch.from_numpy(pts), torch.from_numpy(mask))).numpy()
-    R = steady_rotations(R, mask.any(1), int(round(config.body_steady_s * rate)), config.body_steady_deg)
+    return steady_rotations(R, mask.any(1), int(round(config.body_steady_s * rate)), config.body_steady_deg)
+
+
+def _turned(pts: np.ndarray, mask: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Centred frames (B, n, 3) in the root frames of rotations R (B, 3, 3): R^T x."""
     return np.ascontiguousarray(np.einsum("bji,bnj->bni", R, pts).astype(np.float32) * mask[..., None])
+
+
+def _aligned(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float,
+             rotations: np.ndarray | None = None) -> np.ndarray:
+    """Centred frames (B, n, 3) turned by the inverse of the batch's root rotations
+    (B, 3, 3) (body_rotations; None: the aligner's on this batch alone,
+    _aligner_rotations); unchanged when the model has no aligner."""
+    if model.aligner is None:
+        return pts
+    if rotations is None:
+        rotations = _aligner_rotations(model, pts, mask, config, rate)
+    return _turned(pts, mask, rotations)
+
+
+def _frames_of(raw: RawTake, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frames (F,) ascending of a take, padded and each centred on its mean: points
+    (F, n, 3) and mask (F, n)."""
+    off = raw.offsets
+    if len(frames) and frames[-1] - frames[0] == len(frames) - 1:  # a run of frames: one slice
+        a = off[frames[0]]
+        points, local = raw.points[a:off[frames[-1] + 1]], off[frames[0]:frames[-1] + 2] - a
+    else:
+        points = raw.points[np.concatenate([np.arange(off[f], off[f + 1]) for f in frames])]
+        local = np.r_[0, np.cumsum(off[frames + 1] - off[frames])].astype(np.int64)
+    pts, counts = kernels.pad_ragged(points, local)
+    mask = np.arange(pts.shape[1])[None] < counts[:, None]
+    return centre_frames(pts, mask)[0], mask
+
+
+def _body_certainty(model, pts: np.ndarray, mask: np.ndarray, R: np.ndarray, config: LabelConfig) -> np.ndarray:
+    """(B,) per centred frame (B, n, 3), the body net's summed certainty in the root frames
+    of R (B, 3, 3): over the points routed to it, routing weight x its largest label
+    confidence (the dustbin left out)."""
+    B = len(pts)
+    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1
+    frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
+    _, (rows, idx, w, _) = _segment_and_body(model, _turned(pts, mask, R), mask, slot, config)
+    return np.bincount(frame[idx], w * rows[:, :-1].max(1), B) if len(idx) else np.zeros(B)
+
+
+def _batch_rotations(model, raw: RawTake, config: LabelConfig, t0: int) -> np.ndarray:
+    """(B, 3, 3) the aligner's rotations of the batch of frames from t0 (identity for a
+    batch without points)."""
+    frames = np.arange(t0, min(raw.n_frames, t0 + config.batch_frames))
+    if raw.offsets[frames[-1] + 1] == raw.offsets[t0]:
+        return np.tile(np.eye(3, dtype=np.float32), (len(frames), 1, 1))
+    pts, mask = _frames_of(raw, frames)
+    return _aligner_rotations(model, pts, mask, config, raw.rate)
+
+
+def _certainty_gain(model, raw: RawTake, config: LabelConfig, frames: np.ndarray, own: np.ndarray,
+                    reference: np.ndarray) -> np.ndarray:
+    """(F,) the body net's certainty (_body_certainty) in frames (F,) under the rotations
+    reference (F, 3, 3) minus that under own (F, 3, 3)."""
+    pts, mask = _frames_of(raw, frames)
+    return _body_certainty(model, pts, mask, reference, config) - _body_certainty(model, pts, mask, own, config)
+
+
+def body_rotations(model, raw: RawTake, config: LabelConfig, run=map) -> np.ndarray | None:
+    """(T, 3, 3) float32 the root rotation of every frame that the body's stages use (None
+    for a model without an aligner or without stages). run: how the batches' work is
+    mapped (map; network_batches passes its thread pool's).
+
+    First the aligner's, batch by batch as the batches run (_aligner_rotations); then,
+    with config.turn_guard, each frame that the guard contests (turns.contested_frames)
+    keeps whichever of its own rotation and its reference the body net is surer under
+    (_body_certainty, over the contested frames near it: turns.prefer_reference; its
+    own on a tie). The contested frames go through the segmenter and the body net twice
+    more, config.batch_frames at a time. A batch without points gets the identity."""
+    if model.aligner is None or not model.staged:
+        return None
+    starts = range(0, raw.n_frames, config.batch_frames)
+    R = np.concatenate([np.zeros((0, 3, 3), np.float32),
+                        *run(lambda t0: _batch_rotations(model, raw, config, t0), starts)])
+    if config.turn_guard is None:
+        return R
+    contested, reference, windows = contested_frames(R, np.diff(raw.offsets) > 0, config.turn_guard, raw.rate)
+    parts = [slice(k, k + config.batch_frames) for k in range(0, len(contested), config.batch_frames)]
+    gains = run(lambda part: _certainty_gain(model, raw, config, contested[part], R[contested[part]], reference[part]), parts)
+    gain = np.concatenate([np.zeros(0), *gains])
+    take = prefer_reference(contested, gain, config.turn_guard.smooth_frames(raw.rate), windows)
+    R[contested[take]] = reference[take]
+    return R
 
 
 def _segment_and_body(model, aligned: np.ndarray, mask: np.ndarray, slot: np.ndarray, config: LabelConfig):
@@ -354,7 +449,8 @@ def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, ali
     return R, ok
 
 
-def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float):
+def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float,
+                  rotations: np.ndarray | None = None):
     """RoMo's stages on one padded batch of centred frames: align, segment, body net, hand
     frames, hand net. Returns per valid point (in batch order) the confidences over the
     73 labels + dustbin and the features [body | left hand | right hand]. rate: frames
@@ -368,10 +464,11 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     net with wrist labels also sees the points the body net takes for its hand's wrist
     and hand-back markers (_wrist_routing, config.hand_wrist_weight).
     Points on the wrist and the back of the hand, where body and hand meet, are thus
-    labeled by both nets rather than lost to one.
+    labeled by both nets rather than lost to one. rotations: (B, 3, 3) the batch's root
+    rotations (body_rotations); None: the aligner's on this batch (_aligned).
     """
     B = len(pts)
-    aligned = _aligned(model, pts, mask, config, rate)
+    aligned = _aligned(model, pts, mask, config, rate, rotations)
     frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
     slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1  # index of each valid point among the V
     weight, body_run = _segment_and_body(model, aligned, mask, slot, config)
@@ -494,19 +591,26 @@ def network_batches(model, raw: RawTake, config: LabelConfig):
     small to keep two threads busy, whole batches side by side are not. torch's thread
     count (process-wide) is 1 from the first batch until the generator is exhausted or
     closed (contextlib.closing, as label_take does), then restored; takes labeled at
-    once from several threads restore it when the last one ends."""
+    once from several threads restore it when the last one ends.
+
+    The root rotations of the whole take come first (body_rotations, batch by batch on the
+    same threads): the turn guard compares frames on both sides of the aligner's jumps,
+    which may lie in different batches. They take (T, 3, 3) floats; nothing else is held
+    for the take."""
     workers = _user_torch_threads() if config.workers is None else config.workers
     starts = range(0, raw.n_frames, config.batch_frames)
     if workers <= 1 or len(starts) <= 1:
+        rotations = body_rotations(model, raw, config)
         for t0 in starts:
-            yield _network_batch(model, raw, config, t0)
+            yield _network_batch(model, raw, config, t0, rotations)
         return
     pool = concurrent.futures.ThreadPoolExecutor(workers, initializer=kernels.set_num_threads, initargs=(1,))
     pending = collections.deque()
     try:
         with _single_threaded_torch():
+            rotations = body_rotations(model, raw, config, pool.map)
             for t0 in starts:
-                pending.append(pool.submit(_network_batch, model, raw, config, t0))
+                pending.append(pool.submit(_network_batch, model, raw, config, t0, rotations))
                 if len(pending) > workers:
                     yield pending.popleft().result()
             while pending:
@@ -552,17 +656,17 @@ def _single_threaded_torch():
                 torch.set_num_threads(_torch_threads_before)
 
 
-def _network_batch(model, raw: RawTake, config: LabelConfig, t0: int):
-    """(t0, t1, confidences, features) of the batch of frames from t0 (network_batches)."""
+def _network_batch(model, raw: RawTake, config: LabelConfig, t0: int, rotations: np.ndarray | None = None):
+    """(t0, t1, confidences, features) of the batch of frames from t0 (network_batches);
+    rotations: (T, 3, 3) the take's root rotations (body_rotations) or None."""
     t1 = min(raw.n_frames, t0 + config.batch_frames)
-    a, b = raw.offsets[t0], raw.offsets[t1]
-    pts, counts = kernels.pad_ragged(raw.points[a:b], raw.offsets[t0:t1 + 1] - a)
-    mask = np.arange(pts.shape[1])[None] < counts[:, None]
-    if not mask.any():
+    if raw.offsets[t1] == raw.offsets[t0]:
         return t0, t1, np.zeros((0, len(model.marker_names) + 1), np.float32), None
-    pts, _ = centre_frames(pts, mask)
-    run = _staged_batch if model.staged else _whole_batch
-    c, f = run(model, pts, mask, config, raw.rate)
+    pts, mask = _frames_of(raw, np.arange(t0, t1))
+    if model.staged:
+        c, f = _staged_batch(model, pts, mask, config, raw.rate, None if rotations is None else rotations[t0:t1])
+    else:
+        c, f = _whole_batch(model, pts, mask, config, raw.rate)
     return t0, t1, c, f
 
 
