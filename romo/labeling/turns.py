@@ -136,8 +136,8 @@ def contested_frames(R: np.ndarray, valid: np.ndarray, guard: TurnGuard,
     guard.window_frames(rate)) against R[p], where R[p] holds over the frames before p;
     backward, frames p, p - 1, ... against R[t], where R[t] holds over the frames after
     t (_holds, guard.hold_frames(rate)); each side ends at its first valid frame within
-    agree_deg of its reference. A frame
-    contested from several jumps keeps its first (jumps in time order, forward first).
+    agree_deg of its reference. A frame contested from several jumps keeps its first
+    (jumps in time order, forward first).
 
     Returns frames (K,) int64 ascending, references (K, 3, 3) of R's dtype and windows
     (K,) int64: which side of which jump contests the frame (2 x jump + 1 forward, + 0
