@@ -343,13 +343,19 @@ def _frames_of(raw: RawTake, frames: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return centre_frames(pts, mask)[0], mask
 
 
+def _frame_and_slot(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For a padded batch's mask (B, n): the frame of each valid point (V,), in batch
+    order, and each valid point's index among the V (B, n) (-1 before the first)."""
+    frame = np.broadcast_to(np.arange(len(mask))[:, None], mask.shape)[mask]
+    return frame, np.cumsum(mask.ravel()).reshape(mask.shape) - 1
+
+
 def _body_certainty(model, pts: np.ndarray, mask: np.ndarray, R: np.ndarray, config: LabelConfig) -> np.ndarray:
     """(B,) per centred frame (B, n, 3), the body net's summed certainty in the root frames
     of R (B, 3, 3): over the points routed to it, routing weight x its largest label
     confidence (the dustbin left out)."""
     B = len(pts)
-    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1
-    frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
+    frame, slot = _frame_and_slot(mask)
     _, (rows, idx, w, _) = _segment_and_body(model, _turned(pts, mask, R), mask, slot, config)
     return np.bincount(frame[idx], w * rows[:, :-1].max(1), B) if len(idx) else np.zeros(B)
 
@@ -469,12 +475,11 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     """
     B = len(pts)
     aligned = _aligned(model, pts, mask, config, rate, rotations)
-    frame = np.broadcast_to(np.arange(B)[:, None], mask.shape)[mask]
-    slot = np.cumsum(mask.ravel()).reshape(mask.shape) - 1  # index of each valid point among the V
+    frame, slot = _frame_and_slot(mask)
     weight, body_run = _segment_and_body(model, aligned, mask, slot, config)
     if config.refine_alignment:
         R, ok = _root_fit(model, body_run[0], body_run[1], frame, aligned[mask], B, config)
-        aligned = np.einsum("bji,bnj->bni", R, aligned).astype(np.float32) * mask[..., None]
+        aligned = _turned(aligned, mask, R)
         if ok.any():
             weight, body_run = _segment_and_body(model, aligned, mask, slot, config)
     V = int(mask.sum())

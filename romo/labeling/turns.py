@@ -104,17 +104,13 @@ def rotation_jumps(R: np.ndarray, valid: np.ndarray, jump_deg: float) -> np.ndar
 
 
 def _one_side(R: np.ndarray, valid: np.ndarray, start: int, stop: int, step: int, reference: np.ndarray,
-              agree_deg: float) -> list[int]:
+              agree_deg: float) -> np.ndarray:
     """Valid frames from start towards stop (exclusive) by step that disagree with
     reference by more than agree_deg, up to the first valid frame that agrees."""
-    out = []
-    for t in range(start, stop, step):
-        if not valid[t]:
-            continue
-        if geodesic_deg(R[t], reference) <= agree_deg:
-            break
-        out.append(t)
-    return out
+    frames = np.arange(start, stop, step)
+    frames = frames[valid[frames]]
+    agree = geodesic_deg(R[frames], reference) <= agree_deg
+    return frames[:np.argmax(agree)] if agree.any() else frames
 
 
 def _holds(R: np.ndarray, valid: np.ndarray, t: int, step: int, frames: int, agree_deg: float) -> bool:
@@ -158,7 +154,7 @@ def contested_frames(R: np.ndarray, valid: np.ndarray, guard: TurnGuard,
     frames = np.array(sorted(reference), np.int64)
     refs = np.stack([reference[f][0] for f in frames]) if len(frames) else np.zeros((0, 3, 3), R.dtype)
     windows = np.array([reference[f][1] for f in frames], np.int64)
-    return frames, refs.astype(R.dtype, copy=False), windows
+    return frames, refs, windows
 
 
 def prefer_reference(frames: np.ndarray, gain: np.ndarray, half_width: int,
