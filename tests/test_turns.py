@@ -136,3 +136,4 @@ def test_windows_scale_with_the_frame_rate():
     guard = TurnGuard(window_s=3.0, smooth_s=0.05)
     assert guard.window_frames(120.0) == 360 and guard.window_frames(30.0) == 90
     assert guard.smooth_frames(120.0) == 6 and guard.smooth_frames(10.0) == 0
+    assert TurnGuard(hold_s=0.1).hold_frames(120.0) == 12 and TurnGuard(hold_s=0).hold_frames(240.0) == 0
