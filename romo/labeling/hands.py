@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from romo import kernels
+from romo.labeling.turns import geodesic_deg
 
 WRIST_MARKERS = ("IWR", "OWR", "IHAND", "OHAND")
 WRIST_WEIGHTS = (0.2, 0.2, 1.0, 1.0)
@@ -184,7 +185,7 @@ def steady_rotations(R: np.ndarray, valid: np.ndarray, window: int, max_deg: flo
     # The frame itself wins a tie (two rotations alone in a window tie, whatever they are).
     best = np.where(cost[:, W] <= cost.min(1) + 1e-6, W, cost.argmin(1))
     medoid = Rv[np.clip(np.arange(n) + best - W, 0, n - 1)]
-    off = np.degrees(np.arccos(np.clip((np.einsum("nij,nij->n", Rv, medoid) - 1) / 2, -1, 1)))
+    off = geodesic_deg(Rv, medoid)
     replace = off > max_deg
     out[idx[replace]] = medoid[replace].astype(out.dtype)
     return out
