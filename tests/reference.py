@@ -486,3 +486,25 @@ def split_ambiguous_links_ref(points, offsets, ids, ratio, first=0):
                     next_id += 1
             out[i] = current
     return out
+
+
+def sticky_parts_ref(points, offsets, confidences, groups, radius, ratio):
+    """Plain loops for romo.labeling.tracklets.StickyParts.parts over a whole take: frame by
+    frame, each point takes the part of the nearest point of the frame before when that
+    one lies within radius, every other point of that frame lies over 1 / ratio times as
+    far and that part is not -1; otherwise the part (index into groups) holding over half
+    its label mass, or -1."""
+    parts = np.full(len(points), -1, np.int64)
+    for t in range(len(offsets) - 1):
+        for i in range(offsets[t], offsets[t + 1]):
+            mass = float(np.sum(confidences[i, :-1], dtype=np.float64))
+            for k, g in enumerate(groups):
+                if float(np.sum(confidences[i, g], dtype=np.float64)) > 0.5 * mass:
+                    parts[i] = k
+            if t == 0:
+                continue
+            a, b = offsets[t - 1], offsets[t]
+            d = sorted((np.linalg.norm(points[i].astype(np.float64) - points[j]), j) for j in range(a, b))
+            if d and d[0][0] <= radius and (len(d) == 1 or d[0][0] < ratio * d[1][0]) and parts[d[0][1]] >= 0:
+                parts[i] = parts[d[0][1]]
+    return parts

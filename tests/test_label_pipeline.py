@@ -661,6 +661,53 @@ def test_finger_points_are_tracked_with_their_own_threshold():
     assert (out.point_labels.reshape(10, 4)[:, 1:] == [56, 57, 58]).all()
 
 
+def test_a_point_wavering_between_body_and_hand_keeps_one_tracklet_and_label():
+    # The thumb's marker 53 (LTHM3) sits still by three still markers of its hand (56-58);
+    # the nets split its mass about evenly between it and the hand-back marker 17 (LIHAND),
+    # with 53 ahead in 12 of the 20 frames (the first among them). Tracked with its own
+    # part in each frame it changes stream whenever the lead changes, and the tracklets
+    # of the body's stream vote 17; kept along its chain it stays one tracklet, labeled 53.
+    from romo.labeling.pipeline import labels_from_confidences
+    from romo.labeling.tracklets import TrackletConfig
+
+    names = default_template().layout.names
+    parts = np.asarray(default_template().layout.parts)
+    assert names[53] == "LTHM3" and names[17] == "LIHAND"
+    still = np.array([[0.05, 0, 1], [0.08, 0, 1], [0.11, 0, 1]], np.float32)
+    hand_ahead = np.random.default_rng(5).permutation([True] * 11 + [False] * 8)
+    hand_ahead = np.r_[True, hand_ahead]
+    pts = np.concatenate([np.concatenate([[[0.0, 0, 1]], still]) for _ in range(20)]).astype(np.float32)
+    conf = np.full((80, 74), 0.001, np.float32)
+    for t in range(20):
+        conf[4 * t] = 0.0
+        conf[4 * t, 53], conf[4 * t, 17] = (0.5, 0.45) if hand_ahead[t] else (0.45, 0.5)
+        conf[4 * t + 1:4 * t + 4][np.arange(3), [56, 57, 58]] = 0.9
+    raw = RawTake(pts, np.arange(0, 81, 4, dtype=np.int64), 120.0)
+    feats = np.ones((80, 4), np.float32)
+    thumb = np.arange(0, 80, 4)
+    labels = {}
+    for speed in (None, 3.6):  # each point its own part, then parts kept
+        cfg = LabelConfig(batch_frames=8, tracklets=TrackletConfig(part_keep_speed=speed))
+        labels[speed] = labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels
+        assert (labels[speed].reshape(20, 4)[:, 1:] == [56, 57, 58]).all()
+    assert labels[3.6][thumb].tolist() == [53] * 20
+    assert (labels[None][thumb] == 17).sum() >= 4  # the body stream's pieces take the hand-back label
+
+
+def test_parts_without_hand_labels_track_every_point_as_body():
+    from romo.labeling.pipeline import labels_from_confidences
+
+    names = tuple(f"M{i}" for i in range(4))
+    rng = np.random.default_rng(3)
+    pts = (np.tile(rng.uniform(-0.5, 0.5, (4, 3)), (10, 1)) + rng.normal(0, 0.001, (40, 3))).astype(np.float32)
+    raw = RawTake(pts, np.arange(0, 41, 4, dtype=np.int64), 120.0)
+    conf = np.full((40, 5), 0.01, np.float32)
+    conf[np.arange(40), np.tile(np.arange(4), 10)] = 0.9
+    out = labels_from_confidences(raw, conf, np.ones((40, 2), np.float32), names, LabelConfig(batch_frames=3),
+                                  np.zeros(4, np.int64))
+    assert out.point_labels.tolist() == list(range(4)) * 10
+
+
 def test_a_finger_hidden_for_two_frames_keeps_its_tracklet_and_label():
     # Finger marker 53 is seen in frames 0-9, hidden in 10-11 and back in 12-14, where
     # the net votes 54 for it; three still markers of the same hand (56-58) give the

@@ -2,13 +2,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from reference import (cluster_tracklets_ref, moving_markers, split_ambiguous_links_ref, tracklet_edges_ref,
-                       tracklet_labels_ref)
+from reference import (cluster_tracklets_ref, moving_markers, split_ambiguous_links_ref, sticky_parts_ref,
+                       tracklet_edges_ref, tracklet_labels_ref)
 
 from romo.kernels import (build_tracklets, label_candidates, labels_from_candidates, tracklet_edges, tracklet_labels,
                           tracklet_score_sums)
 from romo.labeling.tracklets import (GROUP_SHIFT, MATCH_ITERATIONS, MATCH_MIN_PAIRS, PartMotion, PartTrackletStreams,
-                                     ScorePool, TrackletConfig, TrackletStream, _matched_steps, split_ambiguous_links)
+                                     ScorePool, StickyParts, TrackletConfig, TrackletStream, _matched_steps,
+                                     split_ambiguous_links)
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -749,3 +750,105 @@ def test_part_motion_rejects_bad_input():
     with pytest.raises(ValueError, match="label"):
         PartMotion([np.array([20])]).positions(np.zeros((4, 3), np.float32), np.array([0, 4]),
                                                np.zeros((4, 14), np.float32))
+
+
+PARTS = [np.arange(0, 3), np.arange(3, 8), np.arange(8, 13)]  # body, left hand, right hand of _fast_hands
+
+
+def _wavering(T, rng, drop=0.1):
+    """_fast_hands with random confidences: each point's label mass spread at random over
+    the 13 labels (a third of the points mostly on their own part's labels)."""
+    pts, off, truth, _, walk = _fast_hands(T, rng, drop=drop, step=0.005)
+    conf = rng.random((len(truth), 14)).astype(np.float32)
+    own = rng.random(len(truth)) < 1 / 3
+    for k, g in enumerate(PARTS):
+        mine = own & np.isin(truth, g)
+        conf[np.ix_(mine, g)] *= 6
+    return pts, off, truth, conf / conf.sum(1, keepdims=True)
+
+
+def _sticky_in_batches(pts, off, conf, batch, radius=0.03, ratio=0.5):
+    sticky, out = StickyParts(PARTS, radius, ratio), []
+    T = len(off) - 1
+    for t0 in range(0, T, batch):
+        t1 = min(T, t0 + batch)
+        a, b = off[t0], off[t1]
+        out.append(sticky.parts(pts[a:b], off[t0:t1 + 1] - a, conf[a:b]))
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("radius, ratio", [(0.03, 0.5), (0.01, 0.5), (0.05, 0.9)])
+@pytest.mark.parametrize("batch", [1, 7, 200])
+def test_sticky_parts_match_reference(rng, radius, ratio, batch):
+    pts, off, truth, conf = _wavering(40, rng)
+    expected = sticky_parts_ref(pts, off, conf, PARTS, radius, ratio)
+    got = _sticky_in_batches(pts, off, conf, batch, radius, ratio)
+    np.testing.assert_array_equal(got, expected)
+    own = StickyParts(PARTS, radius, ratio).own_parts(conf)
+    assert (got != own).mean() > 0.2  # the chains, not the points' own masses, decide most of them
+
+
+def test_sticky_parts_do_not_depend_on_point_order(rng):
+    pts, off, truth, conf = _wavering(30, rng)
+    order = np.concatenate([rng.permutation(np.arange(off[t], off[t + 1])) for t in range(30)])
+    parts = _sticky_in_batches(pts, off, conf, 8)
+    shuffled = _sticky_in_batches(pts[order], off, conf[order], 8)
+    np.testing.assert_array_equal(shuffled, parts[order])
+
+
+def test_a_wavering_marker_keeps_its_part_and_its_tracklet(rng):
+    # Left-hand marker 3 (the thumb by the hand-back marker, say) has its mass split about
+    # one half between a body label and its own, now one side of it, now the other.
+    pts, off, truth, conf, _ = _fast_hands(60, rng, drop=0.0, step=0.002)  # 3.5 mm steps, markers 15 mm apart
+    rows = np.nonzero(truth == 3)[0]
+    conf[rows] = 0.0
+    side = rng.random(len(rows)) < 0.5
+    conf[rows, 0] = np.where(side, 0.55, 0.4)
+    conf[rows, 3] = np.where(side, 0.4, 0.55)
+    sticky = StickyParts(PARTS, 0.03, 0.5)
+    own = sticky.own_parts(conf)
+    parts = sticky.parts(pts, off, conf)
+    assert len(set(own[rows])) == 2 and len(set(parts[rows])) == 1
+    np.testing.assert_array_equal(parts[truth != 3], own[truth != 3])  # the sure ones keep their own
+    cfg = TrackletConfig(window_s=1 / 120, hand_window_s=1 / 120, th_pos=0.06, th_pos_hand=0.006)
+    n_tracklets = {}
+    for name, part in (("own", own), ("kept", parts)):
+        track = PartMotion(PARTS).positions(pts, off, conf, part)
+        th = np.where(part > 0, cfg.th_pos_hand, cfg.th_pos).astype(np.float32)
+        ids = PartTrackletStreams(120.0, cfg).push(track, off, None, th, part > 0)
+        n_tracklets[name] = len(set(ids[rows]))
+    assert n_tracklets["kept"] == 1 and n_tracklets["own"] > 10
+
+
+def test_part_motion_with_the_own_parts_is_unchanged(rng):
+    pts, off, truth, conf = _wavering(30, rng)
+    own = StickyParts(PARTS, 0.03, 0.5).own_parts(conf)
+    np.testing.assert_array_equal(PartMotion(PARTS).positions(pts, off, conf, own),
+                                  PartMotion(PARTS).positions(pts, off, conf))
+
+
+def test_part_keep_radius_follows_the_frame_rate():
+    cfg = TrackletConfig()
+    assert cfg.part_keep_radius(120.0) == pytest.approx(0.03)
+    assert cfg.part_keep_radius(60.0) == pytest.approx(0.06)
+    assert TrackletConfig(part_keep_speed=None).part_keep_radius(120.0) is None
+    with pytest.raises(ValueError, match="rate"):
+        cfg.part_keep_radius(0.0)
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: StickyParts(PARTS, 0.0, 0.5), "radius"),
+    (lambda: StickyParts(PARTS, np.nan, 0.5), "radius"),
+    (lambda: StickyParts(PARTS, 0.03, 0.0), "ratio"),
+    (lambda: StickyParts(PARTS, 0.03, 1.5), "ratio"),
+    (lambda: StickyParts(PARTS, 0.03, 0.5).parts(np.zeros((4, 3)), np.array([0, 4]), np.zeros((3, 14))), "confidences"),
+    (lambda: StickyParts(PARTS, 0.03, 0.5).parts(np.zeros((4, 3)), np.array([0, 5]), np.zeros((4, 14))), "offsets"),
+    (lambda: PartMotion(PARTS).positions(np.zeros((4, 3)), np.array([0, 4]), np.zeros((4, 14)), np.zeros(3)), "part"),
+    (lambda: TrackletConfig(part_keep_speed=0.0), "part_keep_speed"),
+    (lambda: TrackletConfig(part_keep_speed=np.inf), "part_keep_speed"),
+    (lambda: TrackletConfig(part_keep_ratio=0.0), "part_keep_ratio"),
+    (lambda: TrackletConfig(part_keep_ratio=1.2), "part_keep_ratio"),
+])
+def test_sticky_parts_reject_bad_input(call, match):
+    with pytest.raises(ValueError, match=match):
+        call()

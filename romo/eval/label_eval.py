@@ -34,6 +34,8 @@ ABLATIONS = {
         _FULL.tracklets, hand_window_s=None, th_pos_hand=0.012)),
     "fingers' ambiguous links kept (no split)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, hand_split_ratio=None)),
+    "parts not kept along chains (each point's own)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
+        _FULL.tracklets, part_keep_speed=None)),
     "hands followed by their labels alone (no matching)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(
         _FULL.tracklets, hand_match_radius=0.0)),
     "one threshold over the edge window (no growth)": dataclasses.replace(_FULL, tracklets=dataclasses.replace(

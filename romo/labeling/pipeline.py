@@ -39,7 +39,8 @@ from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_
                                  to_hand_frame)
 from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers
 from romo.labeling.sides import most_confident_points, resolve_sides, side_pairs
-from romo.labeling.tracklets import PartMotion, PartTrackletStreams, ScorePool, TrackletConfig, TrackletStream
+from romo.labeling.tracklets import (PartMotion, PartTrackletStreams, ScorePool, StickyParts, TrackletConfig,
+                                     TrackletStream)
 from romo.labeling.turns import TurnGuard, contested_frames, prefer_reference
 from romo.takes import LabeledTake, RawTake
 
@@ -767,7 +768,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     positions that follow its hand (PartMotion) when config.tracklets.follow_hands,
     and with hand_window_s set, in a stream of its own with that edge window
     (PartTrackletStreams); the body's points follow the body when
-    config.tracklets.follow_body.
+    config.tracklets.follow_body. With config.tracklets.part_keep_speed, a point takes
+    the part of its predecessor in the frame before (StickyParts) for all of these,
+    so that a point whose mass wavers about one half keeps its stream.
 
     With config.resolve_sides, each batch's confidences first go through
     sides.resolve_sides (the pairs of `names` it knows; none: unchanged); then their
@@ -810,6 +813,13 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     if stream is not None and followed and parts is not None:
         motion = PartMotion([np.nonzero(np.asarray(parts) == k)[0] for k in followed],
                             [config.tracklets.hand_match_radius if k > 0 else 0.0 for k in followed])
+    sticky = None
+    keep_radius = config.tracklets.part_keep_radius(raw.rate)
+    if stream is not None and parts is not None and keep_radius is not None:
+        sticky = StickyParts([np.nonzero(np.asarray(parts) == k)[0] for k in range(3)], keep_radius,
+                             config.tracklets.part_keep_ratio)
+        # part (0 body, 1 left, 2 right, -1 none) -> its index among the parts followed
+        followed_index = np.array([followed.index(k) if k in followed else -1 for k in range(3)] + [-1])
     pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts,
                      share_prior=config.tracklets.share_prior(raw.rate))
     done = 0
@@ -832,11 +842,17 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
                 c[:, N] *= config.dustbin_weight
         if stream is not None:
             use_f = config.use_features and f is not None
-            th = None
+            th = fingers = part = None
             if hand_labels is not None and len(hand_labels):
                 fingers = c[:, hand_labels].sum(1) > 0.5 * c[:, :N].sum(1)
+            if sticky is not None:  # each point's part kept along its chain of predecessors
+                whole = sticky.parts(raw.points[a:b], local, c)
+                part = followed_index[whole]
+                if fingers is not None:
+                    fingers = np.where(whole >= 0, whole > 0, fingers)
+            if fingers is not None:
                 th = np.where(fingers, config.tracklets.th_pos_hand, config.tracklets.th_pos).astype(np.float32)
-            track = raw.points[a:b] if motion is None else motion.positions(raw.points[a:b], local, c)
+            track = raw.points[a:b] if motion is None else motion.positions(raw.points[a:b], local, c, part)
             groups = (fingers,) if by_part else ()  # PartTrackletStreams: which stream each point goes to
             ids[a:b] = stream.push(track, local, f if use_f else None, th, *groups)
             pool.add(ids[a:b], c)

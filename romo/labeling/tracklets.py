@@ -69,6 +69,30 @@ class TrackletConfig:
         98.85 / 93.55 at 0.5, 99.06 / 95.87 and 98.85 / 93.50 at 0.6 (cut after
         clustering the whole take; 0.5 was measured in the stream too). The test is a
         ratio of distances: it does not depend on the frame rate.
+    part_keep_speed: m/s; each point is tracked with the part (body, left hand, right
+        hand) of its predecessor, the nearest point of the frame before, where that lies
+        within part_keep_speed / rate (part_keep_radius: 3 cm at 120 Hz, 6 cm at 60 Hz)
+        and every other point of that frame over 1 / part_keep_ratio times as far
+        (StickyParts); a point without one takes the part that holds over half its
+        label mass, and so does every point with None. A point that changes part
+        changes tracking stream and moving frame, and that ends its tracklet: on 8
+        training-split grasp takes (grab profile, sixteenth release) 1,379 of the 3,587
+        broken links between one finger marker's points in consecutive frames were
+        such changes, 743 of them the thumb's proximal marker (THM3), whose mass wavers
+        about one half between the body net's hand-back label and the hand net's; and
+        tracklets under 50 points held 63 % of the hand errors (error rate 20-33 %
+        under 20 points, 0.8 % over 200). Body / hand F1 on 64 training-split takes of
+        each finger kind (seeds 424,242 + i and 616,161 + i, production and grab in
+        turn), grasps then procedural fingers: 99.40 / 96.13 and 99.18 / 93.13 with
+        None; 99.43 / 96.39 and 99.27 / 94.01 at 2.4 m/s, 99.43 / 96.35 and 99.28 /
+        94.09 at 3.6, 99.44 / 96.37 and 99.29 / 94.18 at 5.4 (ratio 0.5); 99.44 / 96.38
+        and 99.29 / 94.20 at 3.6 m/s and ratio 0.7. In a first version, keeping the part
+        only for points whose own largest share was under 0.8 or 0.9 gained less (hands
+        96.29-96.33 and 93.55-93.69), and so did a running mean of the shares along the
+        chain (96.37 and 93.87). Decimated (16 takes of each kind), grasps then procedural: 60 Hz
+        99.16 / 96.62 -> 99.21 / 96.80 and 99.12 / 94.12 -> 99.18 / 94.68; 30 Hz 99.13 /
+        95.71 -> 99.18 / 96.21 and 98.94 / 92.71 -> 99.07 / 92.95.
+    part_keep_ratio: see part_keep_speed; a ratio of distances, the same at every rate.
     th_fet: largest 1 - cos between two points' features (ignored without features). At
         12 mm with follow_hands (16 training-split takes): 97.66 / 92.08 at 0.5,
         97.73 / 92.19 at 0.75, 97.73 / 92.28 at 1, 97.73 / 92.30 at 2 (no threshold);
@@ -150,6 +174,8 @@ class TrackletConfig:
     share_prior_s: float | None = 0.125
     hand_window_s: float | None = 1.0 / 30.0
     hand_split_ratio: float | None = 0.5
+    part_keep_speed: float | None = 3.6
+    part_keep_ratio: float = 0.5
 
     def __post_init__(self):
         if not (self.window_s > 0 and self.th_pos > 0 and self.th_pos_hand > 0 and self.th_fet >= 0 and self.lam >= 0
@@ -160,6 +186,11 @@ class TrackletConfig:
             raise ValueError(f"TrackletConfig.hand_window_s: expected None or > 0 seconds, got {self.hand_window_s!r}")
         if self.hand_split_ratio is not None and not (0 < self.hand_split_ratio < np.inf):
             raise ValueError(f"TrackletConfig.hand_split_ratio: expected None or > 0, got {self.hand_split_ratio!r}")
+        if self.part_keep_speed is not None and not (0 < self.part_keep_speed < np.inf):
+            raise ValueError(f"TrackletConfig.part_keep_speed: expected None or > 0 m/s, got {self.part_keep_speed!r}")
+        if not 0 < self.part_keep_ratio <= 1:
+            raise ValueError(f"TrackletConfig.part_keep_ratio: expected a ratio in (0, 1], "
+                             f"got {self.part_keep_ratio!r}")
         if self.share_prior_s is not None and not (0 <= self.share_prior_s < np.inf):
             raise ValueError(f"TrackletConfig.share_prior_s: expected None or >= 0 seconds, got {self.share_prior_s!r}")
 
@@ -169,6 +200,13 @@ class TrackletConfig:
         if not rate > 0:
             raise ValueError(f"rate: expected > 0 Hz, got {rate}")
         return None if self.share_prior_s is None else self.share_prior_s * rate
+
+    def part_keep_radius(self, rate: float) -> float | None:
+        """Metres: how far a point's predecessor may lie in the frame before at `rate` Hz
+        (StickyParts; part_keep_speed over one frame), None: parts are not kept."""
+        if not rate > 0:
+            raise ValueError(f"rate: expected > 0 Hz, got {rate}")
+        return None if self.part_keep_speed is None else self.part_keep_speed / rate
 
     def window(self, rate: float) -> int:
         """The edge window in frames at `rate` Hz."""
@@ -318,9 +356,12 @@ class PartMotion:
             self._last[k], self._offset[k] = found[-1], out[-1]
         return out
 
-    def positions(self, points: np.ndarray, offsets: np.ndarray, confidences: np.ndarray) -> np.ndarray:
+    def positions(self, points: np.ndarray, offsets: np.ndarray, confidences: np.ndarray,
+                  part: np.ndarray | None = None) -> np.ndarray:
         """Tracking positions (P, 3) float32 of the next batch's points (points (P, 3)
-        metres, offsets (T + 1,), confidences (P, L + 1), last column the dustbin)."""
+        metres, offsets (T + 1,), confidences (P, L + 1), last column the dustbin). part:
+        (P,) each point's part as an index into the groups (-1: none; StickyParts),
+        None: the group holding over half its label mass."""
         points = np.asarray(points)
         offsets = np.asarray(offsets, np.int64)
         P = len(points)
@@ -336,11 +377,99 @@ class PartMotion:
         frame = np.repeat(np.arange(T), np.diff(offsets))
         out = np.array(points, np.float64)
         mass = confidences[:, :-1].sum(1)
+        if part is not None and np.shape(part) != (P,):
+            raise ValueError(f"part: expected shape ({P},), got {np.shape(part)}")
         for k, labels in enumerate(self.groups):
-            mine = confidences[:, labels].sum(1) > 0.5 * mass
+            mine = confidences[:, labels].sum(1) > 0.5 * mass if part is None else np.asarray(part) == k
             off = self._advance(k, confidences, points, frame, T, mine)
             out[mine] += GROUP_SHIFT * np.eye(3)[k] - off[frame[mine]]
         return out.astype(np.float32)
+
+
+def _nearest_before(points: np.ndarray, offsets: np.ndarray, radius: float, ratio: float) -> np.ndarray:
+    """(P,) int64 for each point (points (P, 3) metres, offsets (T + 1,)) the index of its
+    predecessor: the nearest point of the frame before, when it lies within radius and
+    every other point of that frame lies over 1 / ratio times as far; -1 where there is
+    none (the first frame, too far or ambiguous)."""
+    P = len(points)
+    out = np.full(P, -1, np.int64)
+    # Every pair of consecutive frames within radius / ratio: the nearest and its rivals.
+    later, earlier, dist = kernels.tracklet_edges(np.asarray(points, np.float32), offsets, None, window=1,
+                                                  th_pos=radius / ratio, lam=0.0)
+    if not len(later):
+        return out
+    # The edges come sorted by their later point: per point, the nearest and the runner-up.
+    start = np.nonzero(np.r_[True, later[1:] != later[:-1]])[0]
+    count = np.diff(np.r_[start, len(later)])
+    d1 = np.minimum.reduceat(dist, start)
+    is_min = dist == np.repeat(d1, count)
+    seen = np.cumsum(is_min)
+    nearest = is_min & (seen - np.repeat(seen[start] - is_min[start], count) == 1)  # first nearest only
+    d2 = np.minimum.reduceat(np.where(nearest, np.inf, dist), start)
+    ok = (d1 <= radius) & (d1 < ratio * d2)
+    out[later[start[ok]]] = earlier[nearest][ok]
+    return out
+
+
+class StickyParts:
+    """The part (body, left hand, right hand) each point is tracked with, kept along
+    its chain of predecessors.
+
+    On its own a point belongs to part k when over half its label mass lies on part
+    k's labels (groups[k]; -1: none). A point with a predecessor (_nearest_before: the
+    nearest point of the frame before, within radius and without a rival nearly as
+    near) takes its predecessor's part instead, unless that is none, so a chain of
+    points keeps the first part one of its points had. The parts decide the tracking stream and the moving frame of each
+    point (PartTrackletStreams, PartMotion), and a point that changes stream ends its
+    tracklet: the thumb's proximal marker beside the hand-back marker, whose mass
+    wavers about one half between the body net's labels and the hand net's, changed
+    stream between 743 of 8,081 pairs of consecutive frames on 8 training-split grab
+    takes (TrackletConfig.part_keep_speed). The last frame's points and parts carry
+    from batch to batch.
+    """
+
+    def __init__(self, groups, radius: float, ratio: float):
+        self.groups = [np.asarray(g, np.int64) for g in groups]
+        if not (np.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius: expected metres > 0, got {radius!r}")
+        if not 0 < ratio <= 1:
+            raise ValueError(f"ratio: expected a ratio of distances in (0, 1], got {ratio!r}")
+        self.radius, self.ratio = float(radius), float(ratio)
+        self._last_points = np.zeros((0, 3))
+        self._last_parts = np.zeros(0, np.int64)
+
+    def own_parts(self, confidences: np.ndarray) -> np.ndarray:
+        """(P,) int64 the part holding over half of each point's label mass (confidences
+        (P, L + 1), last column the dustbin), -1 where none does."""
+        mass = confidences[:, :-1].sum(1)
+        held = np.stack([confidences[:, g].sum(1) for g in self.groups], 1) if self.groups else np.zeros((len(mass), 0))
+        over = held > 0.5 * mass[:, None]
+        return np.where(over.any(1), over.argmax(1), -1).astype(np.int64)
+
+    def parts(self, points: np.ndarray, offsets: np.ndarray, confidences: np.ndarray) -> np.ndarray:
+        """(P,) int64 the part of each of the next batch's points (points (P, 3) metres,
+        offsets (T + 1,), confidences (P, L + 1)); -1 none."""
+        points = np.asarray(points, np.float64)
+        offsets = np.asarray(offsets, np.int64)
+        P = len(points)
+        _check_offsets(offsets, P)
+        if np.ndim(confidences) != 2 or len(confidences) != P:
+            raise ValueError(f"confidences: expected shape ({P}, L + 1), got {np.shape(confidences)}")
+        T, n_last = len(offsets) - 1, len(self._last_points)
+        pred = _nearest_before(np.concatenate([self._last_points, points]), np.r_[0, offsets + n_last],
+                               self.radius, self.ratio)  # frame 0: the last batch's last frame
+        part = np.concatenate([self._last_parts, self.own_parts(np.asarray(confidences))])
+        bounds = np.r_[0, offsets + n_last]
+        for t in range(1, T + 1):  # frame by frame, each point after its predecessor
+            a, b = bounds[t], bounds[t + 1]
+            before = pred[a:b]
+            kept = np.where(before >= 0, part[np.maximum(before, 0)], -1)
+            part[a:b] = np.where(kept >= 0, kept, part[a:b])
+        part = part[n_last:]
+        if T:  # the batch's last frame (perhaps empty) is the next batch's frame before
+            a = offsets[T - 1]
+            self._last_points, self._last_parts = points[a:].copy(), part[a:].copy()
+        return part
 
 
 def split_ambiguous_links(points: np.ndarray, counts: np.ndarray, ids: np.ndarray, ratio: float, first: int = 0,
