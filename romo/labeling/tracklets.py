@@ -89,9 +89,9 @@ class TrackletConfig:
         and 99.29 / 94.20 at 3.6 m/s and ratio 0.7. In a first version, keeping the part
         only for points whose own largest share was under 0.8 or 0.9 gained less (hands
         96.29-96.33 and 93.55-93.69), and so did a running mean of the shares along the
-        chain (96.37 and 93.87). Decimated (16 takes of each kind), grasps then procedural: 60 Hz
-        99.16 / 96.62 -> 99.21 / 96.80 and 99.12 / 94.12 -> 99.18 / 94.68; 30 Hz 99.13 /
-        95.71 -> 99.18 / 96.21 and 98.94 / 92.71 -> 99.07 / 92.95.
+        chain (96.37 and 93.87). Decimated (16 takes of each kind), grasps then
+        procedural: 60 Hz 99.16 / 96.62 -> 99.21 / 96.80 and 99.12 / 94.12 -> 99.18 /
+        94.68; 30 Hz 99.13 / 95.71 -> 99.18 / 96.21 and 98.94 / 92.71 -> 99.07 / 92.95.
     part_keep_ratio: see part_keep_speed; a ratio of distances, the same at every rate.
     th_fet: largest 1 - cos between two points' features (ignored without features). At
         12 mm with follow_hands (16 training-split takes): 97.66 / 92.08 at 0.5,
@@ -419,13 +419,13 @@ class StickyParts:
     k's labels (groups[k]; -1: none). A point with a predecessor (_nearest_before: the
     nearest point of the frame before, within radius and without a rival nearly as
     near) takes its predecessor's part instead, unless that is none, so a chain of
-    points keeps the first part one of its points had. The parts decide the tracking stream and the moving frame of each
-    point (PartTrackletStreams, PartMotion), and a point that changes stream ends its
-    tracklet: the thumb's proximal marker beside the hand-back marker, whose mass
-    wavers about one half between the body net's labels and the hand net's, changed
-    stream between 743 of 8,081 pairs of consecutive frames on 8 training-split grab
-    takes (TrackletConfig.part_keep_speed). The last frame's points and parts carry
-    from batch to batch.
+    points keeps the first part one of its points had. The parts decide the tracking
+    stream and the moving frame of each point (PartTrackletStreams, PartMotion), and a
+    point that changes stream ends its tracklet: the thumb's proximal marker beside
+    the hand-back marker, whose mass wavers about one half between the body net's
+    labels and the hand net's, changed stream between 743 of 8,081 pairs of
+    consecutive frames on 8 training-split grab takes (TrackletConfig.part_keep_speed).
+    The last frame's points and parts carry from batch to batch.
     """
 
     def __init__(self, groups, radius: float, ratio: float):
@@ -456,10 +456,9 @@ class StickyParts:
         if np.ndim(confidences) != 2 or len(confidences) != P:
             raise ValueError(f"confidences: expected shape ({P}, L + 1), got {np.shape(confidences)}")
         T, n_last = len(offsets) - 1, len(self._last_points)
-        pred = _nearest_before(np.concatenate([self._last_points, points]), np.r_[0, offsets + n_last],
-                               self.radius, self.ratio)  # frame 0: the last batch's last frame
+        bounds = np.r_[0, offsets + n_last]  # frame 0: the last batch's last frame, then the batch's
+        pred = _nearest_before(np.concatenate([self._last_points, points]), bounds, self.radius, self.ratio)
         part = np.concatenate([self._last_parts, self.own_parts(np.asarray(confidences))])
-        bounds = np.r_[0, offsets + n_last]
         for t in range(1, T + 1):  # frame by frame, each point after its predecessor
             a, b = bounds[t], bounds[t + 1]
             before = pred[a:b]
