@@ -312,9 +312,10 @@ class PartMotion:
     then refined by its points themselves (_matched_steps): each is paired with the
     nearest point of the part in the frame before.
 
-    A point belongs to a part when over half its label mass is on that part's labels;
-    its tracking position is p - offset(frame) + GROUP_SHIFT along axis k (part k = 0,
-    1, 2 of the groups given), so that no edge joins points of different parts. Other
+    A point belongs to a part when over half its label mass is on that part's labels
+    (or when positions' `part` says so: label_batches passes StickyParts'); its
+    tracking position is p - offset(frame) + GROUP_SHIFT along axis k (part k = 0, 1, 2
+    of the groups given), so that no edge joins points of different parts. Other
     points (ghosts, mostly) keep their positions. State (each label's last position,
     the part's points in the last frame and the summed offset) carries from batch to
     batch.
