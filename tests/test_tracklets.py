@@ -9,7 +9,7 @@ from romo.kernels import (build_tracklets, label_candidates, labels_from_candida
                           tracklet_score_sums)
 from romo.labeling.tracklets import (GROUP_SHIFT, MATCH_ITERATIONS, MATCH_MIN_PAIRS, PartMotion, PartTrackletStreams,
                                      ScorePool, StickyParts, TrackletConfig, TrackletStream, _matched_steps,
-                                     split_ambiguous_links)
+                                     majority_parts, split_ambiguous_links)
 
 PARAMS = dict(window=4, th_pos=0.08, th_fet=0.6, lam=0.2)
 
@@ -818,6 +818,19 @@ def test_a_wavering_marker_keeps_its_part_and_its_tracklet(rng):
         ids = PartTrackletStreams(120.0, cfg).push(track, off, None, th, part > 0)
         n_tracklets[name] = len(set(ids[rows]))
     assert n_tracklets["kept"] == 1 and n_tracklets["own"] > 10
+
+
+def test_majority_parts_match_a_plain_loop(rng):
+    _, _, _, conf = _wavering(30, rng)
+    expected = np.full(len(conf), -1)
+    for i, row in enumerate(conf.astype(np.float64)):
+        for k, g in enumerate(PARTS):
+            if row[g].sum() > 0.5 * row[:-1].sum():
+                expected[i] = k
+    got = majority_parts(conf, PARTS)
+    np.testing.assert_array_equal(got, expected)
+    assert set(got) == {-1, 0, 1, 2}
+    np.testing.assert_array_equal(majority_parts(conf, []), np.full(len(conf), -1))
 
 
 def test_part_motion_with_the_own_parts_is_unchanged(rng):

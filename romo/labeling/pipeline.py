@@ -810,14 +810,14 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     motion = None
     followed = [k for k, on in ((0, config.tracklets.follow_body), (1, config.tracklets.follow_hands),
                                 (2, config.tracklets.follow_hands)) if on]
+    part_labels = None if parts is None else [np.nonzero(np.asarray(parts) == k)[0] for k in range(3)]
     if stream is not None and followed and parts is not None:
-        motion = PartMotion([np.nonzero(np.asarray(parts) == k)[0] for k in followed],
+        motion = PartMotion([part_labels[k] for k in followed],
                             [config.tracklets.hand_match_radius if k > 0 else 0.0 for k in followed])
     sticky = None
     keep_radius = config.tracklets.part_keep_radius(raw.rate)
     if stream is not None and parts is not None and keep_radius is not None:
-        sticky = StickyParts([np.nonzero(np.asarray(parts) == k)[0] for k in range(3)], keep_radius,
-                             config.tracklets.part_keep_ratio)
+        sticky = StickyParts(part_labels, keep_radius, config.tracklets.part_keep_ratio)
         # part (0 body, 1 left, 2 right, -1 none) -> its index among the parts followed
         followed_index = np.array([followed.index(k) if k in followed else -1 for k in range(3)] + [-1])
     pool = ScorePool(N + 1, q, split_conflicts=config.tracklets.split_conflicts,

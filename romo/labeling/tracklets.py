@@ -294,6 +294,17 @@ def _matched_steps(step: np.ndarray, before: np.ndarray, after: np.ndarray, radi
     return step
 
 
+def majority_parts(confidences: np.ndarray, groups) -> np.ndarray:
+    """(P,) int64 for each point (confidences (P, L + 1), last column the dustbin) the
+    index of the group of labels (groups: disjoint label arrays) that holds over half
+    its label mass, -1 where none does."""
+    mass = confidences[:, :-1].sum(1)
+    if not len(groups):
+        return np.full(len(mass), -1, np.int64)
+    over = np.stack([confidences[:, g].sum(1) > 0.5 * mass for g in groups], 1)
+    return np.where(over.any(1), over.argmax(1), -1).astype(np.int64)
+
+
 class PartMotion:
     """Tracking positions that follow each part (the body, each hand), so that its markers
     can be tracked with a tighter threshold however fast the part moves (label_batches).
@@ -377,26 +388,25 @@ class PartMotion:
         T = len(offsets) - 1
         frame = np.repeat(np.arange(T), np.diff(offsets))
         out = np.array(points, np.float64)
-        mass = confidences[:, :-1].sum(1)
         if part is not None and np.shape(part) != (P,):
             raise ValueError(f"part: expected shape ({P},), got {np.shape(part)}")
-        for k, labels in enumerate(self.groups):
-            mine = confidences[:, labels].sum(1) > 0.5 * mass if part is None else np.asarray(part) == k
+        part = majority_parts(confidences, self.groups) if part is None else np.asarray(part)
+        for k in range(len(self.groups)):
+            mine = part == k
             off = self._advance(k, confidences, points, frame, T, mine)
             out[mine] += GROUP_SHIFT * np.eye(3)[k] - off[frame[mine]]
         return out.astype(np.float32)
 
 
 def _nearest_before(points: np.ndarray, offsets: np.ndarray, radius: float, ratio: float) -> np.ndarray:
-    """(P,) int64 for each point (points (P, 3) metres, offsets (T + 1,)) the index of its
+    """(P,) int64 for each point (points (P, 3) float32 metres, offsets (T + 1,)) the index of its
     predecessor: the nearest point of the frame before, when it lies within radius and
     every other point of that frame lies over 1 / ratio times as far; -1 where there is
     none (the first frame, too far or ambiguous)."""
     P = len(points)
     out = np.full(P, -1, np.int64)
     # Every pair of consecutive frames within radius / ratio: the nearest and its rivals.
-    later, earlier, dist = kernels.tracklet_edges(np.asarray(points, np.float32), offsets, None, window=1,
-                                                  th_pos=radius / ratio, lam=0.0)
+    later, earlier, dist = kernels.tracklet_edges(points, offsets, None, window=1, th_pos=radius / ratio, lam=0.0)
     if not len(later):
         return out
     # The edges come sorted by their later point: per point, the nearest and the runner-up.
@@ -436,21 +446,18 @@ class StickyParts:
         if not 0 < ratio <= 1:
             raise ValueError(f"ratio: expected a ratio of distances in (0, 1], got {ratio!r}")
         self.radius, self.ratio = float(radius), float(ratio)
-        self._last_points = np.zeros((0, 3))
+        self._last_points = np.zeros((0, 3), np.float32)  # float32, as kernels.tracklet_edges takes them
         self._last_parts = np.zeros(0, np.int64)
 
     def own_parts(self, confidences: np.ndarray) -> np.ndarray:
         """(P,) int64 the part holding over half of each point's label mass (confidences
-        (P, L + 1), last column the dustbin), -1 where none does."""
-        mass = confidences[:, :-1].sum(1)
-        held = np.stack([confidences[:, g].sum(1) for g in self.groups], 1) if self.groups else np.zeros((len(mass), 0))
-        over = held > 0.5 * mass[:, None]
-        return np.where(over.any(1), over.argmax(1), -1).astype(np.int64)
+        (P, L + 1), last column the dustbin), -1 where none does (majority_parts)."""
+        return majority_parts(np.asarray(confidences), self.groups)
 
     def parts(self, points: np.ndarray, offsets: np.ndarray, confidences: np.ndarray) -> np.ndarray:
         """(P,) int64 the part of each of the next batch's points (points (P, 3) metres,
         offsets (T + 1,), confidences (P, L + 1)); -1 none."""
-        points = np.asarray(points, np.float64)
+        points = np.asarray(points, np.float32)
         offsets = np.asarray(offsets, np.int64)
         P = len(points)
         _check_offsets(offsets, P)
@@ -459,7 +466,7 @@ class StickyParts:
         T, n_last = len(offsets) - 1, len(self._last_points)
         bounds = np.r_[0, offsets + n_last]  # frame 0: the last batch's last frame, then the batch's
         pred = _nearest_before(np.concatenate([self._last_points, points]), bounds, self.radius, self.ratio)
-        part = np.concatenate([self._last_parts, self.own_parts(np.asarray(confidences))])
+        part = np.concatenate([self._last_parts, self.own_parts(confidences)])
         for t in range(1, T + 1):  # frame by frame, each point after its predecessor
             a, b = bounds[t], bounds[t + 1]
             before = pred[a:b]
