@@ -126,9 +126,10 @@ def test_staged_pipeline_with_a_hand_aligner_recovers_the_truth():
     out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(batch_frames=8, use_features=False))
     assert model.hand_aligner.calls == 2 * 3
     np.testing.assert_array_equal(out.point_labels, take.labels)
-    # A wrong hand rotation (the left hand's for the right) loses the right fingers.
+    # A wrong hand rotation (the left hand's for the right) loses the right fingers
+    # (unless the frames are fitted again: test_refitted_hand_frames_mend_...).
     model = dataclasses.replace(model, hand_aligner=OracleHandAligner(R["left"], R["left"]))
-    out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(use_tracklets=False))
+    out = label_take(RawTake(take.points, take.offsets, take.rate), model, LabelConfig(use_tracklets=False, hand_refit=None))
     right = (take.labels >= 63)
     assert (out.point_labels[right] != take.labels[right]).mean() > 0.5
 
@@ -160,13 +161,54 @@ def test_steady_hand_rotations_mend_frames_the_hand_aligner_sees_rolled():
     raw = RawTake(take.points, take.offsets, take.rate)
     frame = np.repeat(np.arange(take.n_frames), np.diff(take.offsets))
     rolled_right = (take.labels >= 63) & np.isin(frame, [5, 12])
-    steady = label_take(raw, model, LabelConfig(batch_frames=20, use_tracklets=False))
+    steady = label_take(raw, model, LabelConfig(batch_frames=20, use_tracklets=False, hand_refit=None))
     np.testing.assert_array_equal(steady.point_labels, take.labels)
-    unsteady = label_take(raw, model, LabelConfig(batch_frames=20, use_tracklets=False, hand_steady_s=0.0))
+    unsteady = label_take(raw, model, LabelConfig(batch_frames=20, use_tracklets=False, hand_steady_s=0.0, hand_refit=None))
     assert (unsteady.point_labels[rolled_right] != take.labels[rolled_right]).mean() > 0.5
     np.testing.assert_array_equal(unsteady.point_labels[~rolled_right & (take.labels >= 63)],
                                   take.labels[~rolled_right & (take.labels >= 63)])
 
+
+
+def test_refitted_hand_frames_mend_a_hand_aligner_wrong_throughout():
+    # The hand aligner gives the left hand's rotation for the right one in every frame:
+    # alone that loses the right fingers. Fitted to the wrist and hand-back markers the
+    # body net found (LabelConfig.hand_refit), the frames label them all.
+    take = still_take(frames=20)
+    model = oracle_model(take)
+    R = _true_hand_rotations(take, model.rig)
+    model = dataclasses.replace(model, hand_aligner=OracleHandAligner(R["left"], R["left"]),
+                                configs={"hand": {"hand_frame": "own"}})
+    raw = RawTake(take.points, take.offsets, take.rate)
+    right = take.labels >= 63
+    alone = label_take(raw, model, LabelConfig(use_tracklets=False, hand_refit=None))
+    assert (alone.point_labels[right] != take.labels[right]).mean() > 0.5
+    refitted = label_take(raw, model, LabelConfig(use_tracklets=False))
+    np.testing.assert_array_equal(refitted.point_labels, take.labels)
+
+
+def test_a_wrong_refit_leaves_the_hand_aligners_frames(monkeypatch):
+    # Refitted frames rolled by 180 deg (as from wrong picks): the hand net is surer in the
+    # hand aligner's (right) frames, and each hand keeps those.
+    from romo.labeling import pipeline
+
+    take = still_take(frames=20)
+    model = oracle_model(take)
+    R = _true_hand_rotations(take, model.rig)
+    model = dataclasses.replace(model, hand_aligner=OracleHandAligner(R["left"], R["right"]),
+                                configs={"hand": {"hand_frame": "own"}})
+    calls = []
+
+    def rolled(points, confidences, fallback, *args):
+        calls.append(len(points))
+        return (fallback @ np.diag([1.0, -1.0, -1.0]).astype(np.float32)), np.ones(len(points), bool)
+
+    monkeypatch.setattr(pipeline, "refit_hand_frames", rolled)
+    # One batch at a time: the oracle aligner answers by the order of its calls.
+    out = label_take(RawTake(take.points, take.offsets, take.rate), model,
+                     LabelConfig(batch_frames=10, use_tracklets=False, workers=1))
+    assert calls == [10, 10, 10, 10]  # both hands of both batches went through the second pass
+    np.testing.assert_array_equal(out.point_labels, take.labels)
 
 def test_a_hand_aligner_needs_a_hand_net_in_its_frames():
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)
@@ -443,7 +485,7 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0},
                    {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
                    {"refine_alignment": True}, {"sinkhorn_iters": 5}, {"hand_drop_sure_other": False},
-                   {"hand_wrist_weight": 0.0}, {"turn_guard": None}):
+                   {"hand_wrist_weight": 0.0}, {"turn_guard": None}, {"hand_refit": None}):
         assert dataclasses.replace(full, **change).network_stages() != full.network_stages()
     take = still_take()
     model = LabelingModel.untrained(staged=True, hand_aligner=True, sizes={"body": (8, 1), "hand": (8, 1), "segmenter": (8, 1)})
@@ -462,11 +504,12 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     lines = label_eval.format_per_take(out, "q=1").splitlines()
     assert len(lines) == 2 and lines[0].startswith("per take, q=1, body F1: ")
     assert len(lines[1].split(": ")[1].split()) == 2
-    # Five network configurations, two takes.
-    seen = [(c.hand_steady_s, c.body_steady_s, c.turn_guard, c.hand_drop_sure_other, c.hand_wrist_weight) for c in passes]
-    h, b, g, w = full.hand_steady_s, full.body_steady_s, full.turn_guard, full.hand_wrist_weight
-    assert seen == [(h, b, g, True, w), (0.0, 0.0, g, True, w), (h, b, None, True, w), (h, b, g, False, w),
-                    (h, b, g, True, 0.0)] * 2
+    # Six network configurations, two takes.
+    seen = [(c.hand_steady_s, c.body_steady_s, c.turn_guard, c.hand_drop_sure_other, c.hand_wrist_weight, c.hand_refit)
+            for c in passes]
+    h, b, g, w, r = full.hand_steady_s, full.body_steady_s, full.turn_guard, full.hand_wrist_weight, full.hand_refit
+    assert seen == [(h, b, g, True, w, r), (0.0, 0.0, g, True, w, r), (h, b, None, True, w, r), (h, b, g, False, w, r),
+                    (h, b, g, True, 0.0, r), (h, b, g, True, w, None)] * 2
 
 
 def test_label_config_rejects_bad_values():
@@ -476,7 +519,7 @@ def test_label_config_rejects_bad_values():
                 {"body_steady_s": -1.0}, {"body_steady_deg": -1.0}, {"dustbin_weight": 0.0},
                 {"dustbin_weight": float("nan")}, {"hand_wrist_weight": 1.5}, {"hand_wrist_weight": float("nan")},
                 {"refine_min_confidence": 2.0}, {"workers": 0}, {"workers": 1.5}, {"workers": True},
-                {"turn_guard": 60.0}):
+                {"turn_guard": 60.0}, {"hand_refit": 0.2}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)
 

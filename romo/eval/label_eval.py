@@ -5,8 +5,9 @@ the ablations of the stages after them (thumb-side test, tracklets and how they
 follow the parts, labels) work on
 the same confidences and features (labels_from_confidences), so those rows differ
 by those stages alone. The rows without steady rotations, without the turn guard, with
-every routed point in the hand nets and without the wrist routing change network
-stages, so each costs one more pass (the last is the full model's again unless the hand net has wrist labels). The SOMA-like baseline (one net over whole, unaligned clouds,
+every routed point in the hand nets, without the wrist routing and without the refitted
+hand frames change network stages, so each costs one more pass (the wrist routing's is
+the full model's again unless the hand net has wrist labels). The SOMA-like baseline (one net over whole, unaligned clouds,
 single frame) is a separate model, evaluated on the same takes.
 """
 from __future__ import annotations
@@ -54,6 +55,7 @@ ABLATIONS = {
     "without the turn guard (body aligner)": dataclasses.replace(_FULL, turn_guard=None),
     "hand nets see every routed point": dataclasses.replace(_FULL, hand_drop_sure_other=False),
     "hand nets see no unrouted wrist marker": dataclasses.replace(_FULL, hand_wrist_weight=0.0),
+    "hand frames not refitted (the hand aligner's)": dataclasses.replace(_FULL, hand_refit=None),
 }
 BASELINE = {"SOMA-like: one net, no align/segment, single frame": dataclasses.replace(_FULL, use_tracklets=False)}
 

@@ -10,7 +10,10 @@
    mean shift on the segmenter's P(hand); gross errors replaced from the neighbouring
    frames by hands.steady_rotations) or, in models without one, from the body net's
    wrist and hand-back markers (hands.py); the hand net labels each hand's points in it
-   (10 labels + dustbin; the left hand mirrored);
+   (10 labels + dustbin; the left hand mirrored); with a hand aligner, the frames are
+   then fitted again to the wrist and hand-back markers that pass found, the hand net
+   labels each hand again, and per frame each hand keeps the pass it is surer under
+   (hand_refit.py);
 5. the wrist and hand-back pairs' mass split by which of the two is on the thumb side
    of the fingers the hand net found (sides.py);
 6. tracklets from positions and features (C++; the body's and each hand's points in
@@ -28,6 +31,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import contextlib
+import copy
 import threading
 from dataclasses import dataclass, field, fields
 
@@ -35,6 +39,7 @@ import numpy as np
 
 from romo import kernels
 from romo.kernels import centre_frames, repack
+from romo.labeling.hand_refit import HandRefit, refit_hand_frames
 from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
                                  to_hand_frame)
 from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers
@@ -103,6 +108,10 @@ class LabelConfig:
         body turns, the frames around the jump that disagree with the rotation on its other
         side are labeled both ways by the segmenter and body net, and keep the rotation the
         body net is surer under (romo.labeling.turns, body_rotations); None: off.
+    hand_refit: with a hand aligner, the hand frames fitted again to the wrist and
+        hand-back markers the first pass found, the hand net run again in them, and per
+        frame and hand the pass it is surer under kept (romo.labeling.hand_refit,
+        _staged_batch); None: off. The hand net runs twice.
     """
 
     batch_frames: int = 256
@@ -126,6 +135,7 @@ class LabelConfig:
     tracklets: TrackletConfig = field(default_factory=TrackletConfig)
     rigid: RigidCheck | None = field(default_factory=RigidCheck)
     turn_guard: TurnGuard | None = field(default_factory=TurnGuard)
+    hand_refit: HandRefit | None = field(default_factory=HandRefit)
 
     def __post_init__(self):
         checks = {
@@ -154,6 +164,8 @@ class LabelConfig:
             raise ValueError(f"LabelConfig.rigid: expected a RigidCheck or None, got {self.rigid!r}")
         if self.turn_guard is not None and not isinstance(self.turn_guard, TurnGuard):
             raise ValueError(f"LabelConfig.turn_guard: expected a TurnGuard or None, got {self.turn_guard!r}")
+        if self.hand_refit is not None and not isinstance(self.hand_refit, HandRefit):
+            raise ValueError(f"LabelConfig.hand_refit: expected a HandRefit or None, got {self.hand_refit!r}")
 
     def network_stages(self) -> tuple:
         """The values of every field but those only the labeling stage reads
@@ -469,7 +481,10 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     for ghosts (it is trained with them); a hand net's dustbin only says "not a label of
     this hand", so its share goes back to the body net's answer (_mix_hand_part). A hand
     net with wrist labels also sees the points the body net takes for its hand's wrist
-    and hand-back markers (_wrist_routing, config.hand_wrist_weight).
+    and hand-back markers (_wrist_routing, config.hand_wrist_weight). With a hand
+    aligner and config.hand_refit, the hand net labels each hand a second time in
+    frames fitted to the wrist and hand-back markers the first pass found, and per frame
+    each hand keeps the pass it is surer under (_refitted_hands).
     Points on the wrist and the back of the hand, where body and hand meet, are thus
     labeled by both nets rather than lost to one. rotations: (B, 3, 3) the batch's root
     rotations (body_rotations); None: the aligner's on this batch (_aligned).
@@ -506,6 +521,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     body_rows[idx] = rows
 
     hand_in, hand_mask, hand_slot, hand_weight = [], [], [], []
+    about_centres = []  # with a hand aligner, per side: the points about the hand's centre, its rotation, those kept
     hand_frame = model.hand_frame
     for side in ("left", "right"):
         keep = mask & (weight[side] > tau)
@@ -518,11 +534,13 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
             if config.hand_drop_sure_other:
                 keep = keep & ~clutter
             R = steady_rotations(R, seen, int(round(config.hand_steady_s * rate)), config.hand_steady_deg)
-            src = np.einsum("bji,bnj->bni", R, src - centre[:, None]).astype(np.float32)
+            about = (src - centre[:, None]).astype(np.float32)
+            src = np.einsum("bji,bnj->bni", R, about).astype(np.float32)
             hand_weight_side = weight[side]
             if model.hand_wrist_labels and config.hand_wrist_weight > 0:
                 keep, hand_weight_side = _wrist_routing(keep, hand_weight_side, src, has, rows, idx, slot, mask,
                                                         rig.wrist_index[side], config.hand_wrist_weight)
+            about_centres.append((about, R, keep))
             hp, hm, hs, hw = repack(src, keep, slot, hand_weight_side, fill=(0, -1, 0))
             hand_in.append(hp)
         else:
@@ -539,24 +557,90 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
         hand_mask.append(hm)
         hand_slot.append(hs)
         hand_weight.append(hw)
-    n = max(h.shape[1] for h in hand_in)
-    pad = lambda a, fill: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2), constant_values=fill)  # noqa: E731
-    hp = np.concatenate([pad(h, 0) for h in hand_in]).astype(np.float32)
-    hm = np.concatenate([pad(h, False) for h in hand_mask])
-    hs = np.concatenate([pad(h, -1) for h in hand_slot])
-    hw = np.concatenate([pad(h, 0) for h in hand_weight])
-    if hm.any():
-        rows, f = _part_confidences(model.hand, hp, hm, config.sinkhorn_iters)
-        idx, w = hs[hm], hw[hm][:, None]
-        side = np.repeat([0, 1], B)[:, None].repeat(n, 1)[hm]
-        for k in (0, 1):
-            sel = side == k
-            first = n_body + k * n_finger
-            _mix_hand_part(conf, idx[sel], w[sel, 0], rows[sel], body_rows if not model.body_sees_fingers else None, first,
-                           n_finger, rig.wrist_index[("left", "right")[k]] if model.hand_wrist_labels else None)
-            feats[idx[sel], d_body + k * d_hand:d_body + (k + 1) * d_hand] = f[sel]
+    hands = _HandBatch(hand_in, hand_mask, hand_slot, hand_weight, B)
+    if hands.mask.any():
+        rows, f = _part_confidences(model.hand, hands.points, hands.mask, config.sinkhorn_iters)
+        if config.hand_refit is not None and about_centres:
+            rows, f = _refitted_hands(model, conf, body_rows, hands, rows, f, about_centres, mask, slot, frame, config, rate)
+        _mix_hands(model, conf, feats, body_rows, hands, rows, f, d_body)
     total = conf.sum(1, keepdims=True)
     return conf / np.maximum(total, 1e-12), feats
+
+
+class _HandBatch:
+    """Both hands' clouds for one hand-net call (left, then right): points (2B, n, 3),
+    mask, slot (each point's index among the batch's valid points) and weight
+    (P(this hand)), padded to one width; side (H,) 0 / 1 and slot (H,) of its H points."""
+
+    def __init__(self, points, masks, slots, weights, B: int):
+        n = max(h.shape[1] for h in points)
+        pad = lambda a, fill: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2), constant_values=fill)  # noqa: E731
+        self.points = np.concatenate([pad(h, 0) for h in points]).astype(np.float32)
+        self.mask = np.concatenate([pad(h, False) for h in masks])
+        self.slots = np.concatenate([pad(h, -1) for h in slots])[self.mask]
+        self.weights = np.concatenate([pad(h, 0) for h in weights])[self.mask]
+        self.side = np.repeat([0, 1], B)[:, None].repeat(n, 1)[self.mask]
+        self.B = B
+
+    def with_points(self, points_per_side):
+        """The same clouds (same points, masks and weights) at other positions: (B, n_k, 3) per side."""
+        out = copy.copy(self)
+        n = self.points.shape[1]
+        out.points = np.concatenate([np.pad(p, [(0, 0), (0, n - p.shape[1]), (0, 0)]) for p in points_per_side]).astype(np.float32)
+        return out
+
+
+def _mix_hands(model, conf, feats, body_rows, hands: _HandBatch, rows, f, d_body: int) -> None:
+    """Adds both hands' answers (the hand net's rows (H, F + 1 or F + 5) and features (H, d)
+    for the H points of `hands`) to the mixture conf (V, L + 1), in place, and their
+    features to feats (V, d_body + 2 d) after the body's d_body columns (None: not kept)."""
+    rig = model.rig
+    n_body, n_finger = 53, len(rig.finger_index["right"])
+    for k in (0, 1):
+        sel = hands.side == k
+        first = n_body + k * n_finger
+        _mix_hand_part(conf, hands.slots[sel], hands.weights[sel], rows[sel],
+                       body_rows if not model.body_sees_fingers else None, first, n_finger,
+                       rig.wrist_index[("left", "right")[k]] if model.hand_wrist_labels else None)
+        if feats is not None:
+            d = f.shape[1]
+            feats[hands.slots[sel], d_body + k * d:d_body + (k + 1) * d] = f[sel]
+
+
+def _hand_certainty(hands: _HandBatch, rows: np.ndarray, frame: np.ndarray, n_finger: int) -> np.ndarray:
+    """(2, B) per hand and frame the hand net's certainty: over the hand's points, the sum
+    of P(this hand) x its best finger confidence (rows (H, F + 1 or F + 5) of the H points
+    of `hands`). frame: (V,) each valid point's frame."""
+    best = hands.weights * rows[:, :n_finger].max(1)
+    at = frame[hands.slots]
+    return np.stack([np.bincount(at[hands.side == k], best[hands.side == k], minlength=hands.B) for k in (0, 1)])
+
+
+def _refitted_hands(model, conf, body_rows, hands: _HandBatch, rows, f, about_centres, mask, slot, frame,
+                    config: LabelConfig, rate: float):
+    """The hand net's rows and features (H, .) after a second pass in hand frames fitted to
+    the wrist and hand-back markers the first pass (rows, f) found (hand_refit.py): per hand
+    and frame, those of the pass whose certainty (_hand_certainty) is higher. conf: the
+    mixture (V, L + 1) before the hands' answers; about_centres: per side, the batch's
+    points about the hand's centre (B, n, 3) (mirrored for the left hand), the hand
+    aligner's rotation (B, 3, 3) and the points kept for the hand net (B, n)."""
+    rig = model.rig
+    n_finger = len(rig.finger_index["right"])
+    first = conf.copy()
+    _mix_hands(model, first, None, body_rows, hands, rows, f, 0)
+    first /= np.maximum(first.sum(1, keepdims=True), 1e-12)
+    turned = []
+    for side, (about, R, keep) in zip(("left", "right"), about_centres):
+        wrist = np.where(mask[..., None], first[:, np.asarray(rig.wrist_index[side])][np.maximum(slot, 0)], 0)
+        R, _ = refit_hand_frames(about, wrist, R, rig, config.hand_refit, rate, config.hand_steady_s,
+                                 config.hand_steady_deg)
+        src = np.einsum("bji,bnj->bni", R, about).astype(np.float32)
+        turned.append(repack(src, keep)[0])
+    again = hands.with_points(turned)
+    rows2, f2 = _part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
+    surer_first = _hand_certainty(hands, rows, frame, n_finger) > _hand_certainty(hands, rows2, frame, n_finger)
+    back = surer_first[hands.side, frame[hands.slots]][:, None]
+    return np.where(back, rows, rows2), np.where(back, f, f2)
 
 
 def _mix_hand_part(conf: np.ndarray, idx: np.ndarray, weight: np.ndarray, hand_rows: np.ndarray,

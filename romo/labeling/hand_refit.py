@@ -1,0 +1,114 @@
+"""Hand frames fitted again to the wrist and hand-back markers the first pass found.
+
+The hand net was trained in hand frames fitted to a hand's true wrist and hand-back
+markers (IWR, OWR, IHAND, OHAND; train.batches.hand_batch). At inference the hand
+aligner gives those frames from the points around the hand, and it is often off: on
+8 training-split grab takes with the seventeenth release it was a median 12.8 deg from
+the fit to the true markers with grasps, 17.4 deg with procedural fingers, and more
+than 30 deg off in 7.7 % and 21.7 % of the hand frames. With the fit to the true
+markers in its place (an oracle), hand F1 on those takes rose from 94.73 to 95.52 and
+from 91.59 to 93.73.
+
+After the first pass (hand aligner, hand net) the labels of those markers are known
+well enough to fit the frame to them: per frame, each marker's most confident point
+(at least `min_confidence` of the first pass's mixture) and the rigid fit of the rest
+markers to them (hands.fit_hand_frames), where three or more are found and the fit's
+weighted RMS residual is within `max_rms`. The fitted frames go through the same
+steady filter as the hand aligner's (hands.steady_rotations) and lend their rotation
+to frames without a fit within `fill_s`; the other frames keep the hand aligner's.
+On the 8 grab takes above, 98.9 % and 98.0 % of the hand frames got a frame so (the
+rest keep the aligner's), a median 0 deg from the fit to the true markers (the same
+points were picked), and 4.1 % and 7.6 % of those more than 30 deg off.
+
+The hand net then labels each hand again in those frames, and per frame and hand the
+pass under which it is surer (its summed best finger confidence over the hand's
+points) is kept: a frame fitted to wrong picks makes the net unsure, and the hand
+aligner's frame is sometimes the better one for the net even where it is a few degrees
+from the fit. Replacing the first pass outright gained less and lost more, take by take
+(docs/labeling.md, the model card).
+
+Rotations are hand frames as hands.fit_hand_frames gives them (rest hand frame ->
+the batch's centred frame, right-hand convention: a left hand's points mirrored).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from romo.labeling.hands import HandRig, fit_hand_frames, steady_rotations
+
+
+@dataclass(frozen=True)
+class HandRefit:
+    """min_confidence: a wrist or hand-back marker's most confident point in a frame (the
+        first pass's mixture confidence) counts only at this confidence or over.
+    max_rms: metres; a fit whose weighted RMS residual is larger is not used (a wrong pick).
+    fill_s: seconds; a frame without a fit of its own takes the rotation of the nearest
+        frame with one within this (0: none); beyond it, it keeps the hand aligner's.
+    """
+
+    min_confidence: float = 0.2
+    max_rms: float = 0.02
+    fill_s: float = 0.05
+
+    def __post_init__(self):
+        if not 0 <= self.min_confidence <= 1:
+            raise ValueError(f"HandRefit.min_confidence: expected in [0, 1], got {self.min_confidence!r}")
+        if not 0 < self.max_rms < np.inf:
+            raise ValueError(f"HandRefit.max_rms: expected > 0 metres, got {self.max_rms!r}")
+        if not 0 <= self.fill_s < np.inf:
+            raise ValueError(f"HandRefit.fill_s: expected >= 0 seconds, got {self.fill_s!r}")
+
+
+def most_confident_markers(points: np.ndarray, confidences: np.ndarray, min_confidence: float) -> np.ndarray:
+    """(B, M, 3) per frame and marker the point (points (B, n, 3)) with that marker's
+    highest confidence (confidences (B, n, M), 0 for padding), NaN where that
+    confidence is under min_confidence (or the frame has no point)."""
+    B, n, M = confidences.shape
+    out = np.full((B, M, 3), np.nan, np.float32)
+    if not n:
+        return out
+    best = confidences.argmax(1)  # (B, M)
+    sure = np.take_along_axis(confidences, best[:, None], 1)[:, 0] >= min_confidence
+    picked = np.take_along_axis(points, best[..., None], 1)  # (B, M, 3)
+    out[sure] = picked[sure]
+    return out
+
+
+def nearest_fitted(fitted: np.ndarray, reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """For frames (B,) with or without a fit: the index of the nearest fitted frame (B,)
+    (ties: the earlier; itself where fitted) and whether it lies within reach frames."""
+    B = len(fitted)
+    t = np.arange(B)
+    idx = np.nonzero(fitted)[0]
+    if not len(idx):
+        return t, np.zeros(B, bool)
+    pos = np.searchsorted(idx, t)
+    before = idx[np.clip(pos - 1, 0, len(idx) - 1)]
+    after = idx[np.clip(pos, 0, len(idx) - 1)]
+    nearest = np.where(np.abs(t - before) <= np.abs(after - t), before, after)
+    return nearest, np.abs(nearest - t) <= reach
+
+
+def refit_hand_frames(points: np.ndarray, confidences: np.ndarray, fallback: np.ndarray, rig: HandRig,
+                      refit: HandRefit, rate: float, steady_s: float, steady_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Hand frames fitted to the wrist and hand-back markers a first pass found.
+
+    Args:
+        points: (B, n, 3) metres, a batch's frames (each centred; mirrored for a left hand).
+        confidences: (B, n, 4) each point's confidence for the hand's IWR, OWR, IHAND and
+            OHAND (HandRig.wrist_index order), 0 for padding.
+        fallback: (B, 3, 3) the rotations to keep where no fit reaches (the hand aligner's).
+        rate: frames per second (fill_s and steady_s in frames).
+        steady_s, steady_deg: the steady filter's window and threshold (LabelConfig.hand_steady_s
+            and hand_steady_deg; 0 s: off).
+    Returns:
+        R (B, 3, 3) float32 and refitted (B,) bool: the frames whose rotation is a fit's.
+    """
+    found = most_confident_markers(points, confidences, refit.min_confidence)
+    R, _, ok = fit_hand_frames(found, rig, max_rms=refit.max_rms)
+    R = steady_rotations(R, ok, int(round(steady_s * rate)), steady_deg)
+    nearest, near = nearest_fitted(ok, int(round(refit.fill_s * rate)))
+    R = R[nearest]
+    return np.where(near[:, None, None], R, fallback).astype(np.float32), near
