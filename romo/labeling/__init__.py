@@ -5,9 +5,8 @@ pipeline.py (the stages, frame batch by frame batch), hands.py (the hand frames 
 hand net works in), hand_refit.py (those frames fitted again to the wrist and hand-back
 markers a first pass found), turns.py (the guard on the body aligner's turns), rigid.py
 (the take-level check of the labels), sides.py (the thumb-side test, off by default),
-tracklets.py (the tracklet stage and its
-frame-rate rule) and model.py (the bundle of trained networks, its file, and the
-default model).
+tracklets.py (the tracklet stage and its frame-rate rule) and model.py (the bundle of
+trained networks, its file, and the default model).
 docs/labeling.md describes the whole stage.
 """
 from romo.labeling.tracklets import TrackletConfig, tracklets_of
