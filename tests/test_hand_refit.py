@@ -92,7 +92,8 @@ def test_the_steady_filter_mends_a_fit_to_swapped_markers(rig, rng):
 
 
 @pytest.mark.parametrize("field, value", [("min_confidence", 1.5), ("min_confidence", -0.1), ("max_rms", 0.0),
-                                          ("max_rms", np.inf), ("fill_s", -1.0), ("fill_s", np.nan)])
+                                          ("max_rms", np.inf), ("fill_s", -1.0), ("fill_s", np.nan), ("passes", 0),
+                                          ("passes", 1.5), ("passes", True)])
 def test_hand_refit_rejects_bad_values(field, value):
     with pytest.raises(ValueError, match=f"HandRefit.{field}"):
         HandRefit(**{field: value})

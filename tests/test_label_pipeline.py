@@ -207,7 +207,8 @@ def test_a_wrong_refit_leaves_the_hand_aligners_frames(monkeypatch):
     # One batch at a time: the oracle aligner answers by the order of its calls.
     out = label_take(RawTake(take.points, take.offsets, take.rate), model,
                      LabelConfig(batch_frames=10, use_tracklets=False, workers=1))
-    assert calls == [10, 10, 10, 10]  # both hands of both batches went through the second pass
+    # Both hands of both batches went through every pass.
+    assert calls == [10, 10] * LabelConfig().hand_refit.passes + [10, 10] * LabelConfig().hand_refit.passes
     np.testing.assert_array_equal(out.point_labels, take.labels)
 
 def test_a_hand_aligner_needs_a_hand_net_in_its_frames():

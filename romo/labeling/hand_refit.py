@@ -22,7 +22,8 @@ points were picked), and 4.1 % and 7.6 % of those more than 30 deg off.
 
 The hand net then labels each hand again in those frames, and per frame and hand the
 pass under which it is surer (its summed best finger confidence over the hand's
-points) is kept: a frame fitted to wrong picks makes the net unsure, and the hand
+points) is kept; then once more (`passes` 2), fitted to the markers as the answers kept
+so far find them: a frame fitted to wrong picks makes the net unsure, and the hand
 aligner's frame is sometimes the better one for the net even where it is a few degrees
 from the fit. Replacing the first pass outright gained less and lost more, take by take
 (docs/labeling.md, the model card).
@@ -46,11 +47,14 @@ class HandRefit:
     max_rms: metres; a fit whose weighted RMS residual is larger is not used (a wrong pick).
     fill_s: seconds; a frame without a fit of its own takes the rotation of the nearest
         frame with one within this (0: none); beyond it, it keeps the hand aligner's.
+    passes: how many times the frames are fitted and the hand net run again, each time
+        to the markers as the answers kept so far find them (pipeline._refitted_hands).
     """
 
     min_confidence: float = 0.2
     max_rms: float = 0.02
     fill_s: float = 0.05
+    passes: int = 2
 
     def __post_init__(self):
         if not 0 <= self.min_confidence <= 1:
@@ -59,6 +63,8 @@ class HandRefit:
             raise ValueError(f"HandRefit.max_rms: expected > 0 metres, got {self.max_rms!r}")
         if not 0 <= self.fill_s < np.inf:
             raise ValueError(f"HandRefit.fill_s: expected >= 0 seconds, got {self.fill_s!r}")
+        if isinstance(self.passes, bool) or not isinstance(self.passes, (int, np.integer)) or self.passes < 1:
+            raise ValueError(f"HandRefit.passes: expected an int >= 1, got {self.passes!r}")
 
 
 def most_confident_markers(points: np.ndarray, confidences: np.ndarray, min_confidence: float) -> np.ndarray:

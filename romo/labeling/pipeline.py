@@ -111,7 +111,7 @@ class LabelConfig:
     hand_refit: with a hand aligner, the hand frames fitted again to the wrist and
         hand-back markers the first pass found, the hand net run again in them, and per
         frame and hand the pass it is surer under kept (romo.labeling.hand_refit,
-        _staged_batch); None: off. The hand net runs twice.
+        _staged_batch); None: off. The hand net runs 1 + HandRefit.passes times.
     """
 
     batch_frames: int = 256
@@ -618,29 +618,32 @@ def _hand_certainty(hands: _HandBatch, rows: np.ndarray, frame: np.ndarray, n_fi
 
 def _refitted_hands(model, conf, body_rows, hands: _HandBatch, rows, f, about_centres, mask, slot, frame,
                     config: LabelConfig, rate: float):
-    """The hand net's rows and features (H, .) after a second pass in hand frames fitted to
-    the wrist and hand-back markers the first pass (rows, f) found (hand_refit.py): per hand
-    and frame, those of the pass whose certainty (_hand_certainty) is higher. conf: the
+    """The hand net's rows and features (H, .) after more passes in hand frames fitted to
+    the wrist and hand-back markers the answers so far (first: rows, f) find (hand_refit.py,
+    HandRefit.passes): per hand and frame, those of the pass whose certainty
+    (_hand_certainty) is higher, pass against pass. conf: the
     mixture (V, L + 1) before the hands' answers; about_centres: per side, the batch's
     points about the hand's centre (B, n, 3) (mirrored for the left hand), the hand
     aligner's rotation (B, 3, 3) and the points kept for the hand net (B, n)."""
     rig = model.rig
     n_finger = len(rig.finger_index["right"])
-    first = conf.copy()
-    _mix_hands(model, first, None, body_rows, hands, rows, f, 0)
-    first /= np.maximum(first.sum(1, keepdims=True), 1e-12)
-    turned = []
-    for side, (about, R, keep) in zip(("left", "right"), about_centres):
-        wrist = np.where(mask[..., None], first[:, np.asarray(rig.wrist_index[side])][np.maximum(slot, 0)], 0)
-        R, _ = refit_hand_frames(about, wrist, R, rig, config.hand_refit, rate, config.hand_steady_s,
-                                 config.hand_steady_deg)
-        src = np.einsum("bji,bnj->bni", R, about).astype(np.float32)
-        turned.append(repack(src, keep)[0])
-    again = hands.with_points(turned)
-    rows2, f2 = _part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
-    surer_first = _hand_certainty(hands, rows, frame, n_finger) > _hand_certainty(hands, rows2, frame, n_finger)
-    back = surer_first[hands.side, frame[hands.slots]][:, None]
-    return np.where(back, rows, rows2), np.where(back, f, f2)
+    for _ in range(config.hand_refit.passes):
+        first = conf.copy()
+        _mix_hands(model, first, None, body_rows, hands, rows, f, 0)
+        first /= np.maximum(first.sum(1, keepdims=True), 1e-12)
+        turned = []
+        for side, (about, R, keep) in zip(("left", "right"), about_centres):
+            wrist = np.where(mask[..., None], first[:, np.asarray(rig.wrist_index[side])][np.maximum(slot, 0)], 0)
+            R, _ = refit_hand_frames(about, wrist, R, rig, config.hand_refit, rate, config.hand_steady_s,
+                                     config.hand_steady_deg)
+            src = np.einsum("bji,bnj->bni", R, about).astype(np.float32)
+            turned.append(repack(src, keep)[0])
+        again = hands.with_points(turned)
+        rows2, f2 = _part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
+        surer_first = _hand_certainty(hands, rows, frame, n_finger) > _hand_certainty(hands, rows2, frame, n_finger)
+        back = surer_first[hands.side, frame[hands.slots]][:, None]
+        rows, f = np.where(back, rows, rows2), np.where(back, f, f2)
+    return rows, f
 
 
 def _mix_hand_part(conf: np.ndarray, idx: np.ndarray, weight: np.ndarray, hand_rows: np.ndarray,
