@@ -3,8 +3,8 @@ import pytest
 
 from reference import most_confident_markers_naive, nearest_fitted_naive, random_rotations
 from romo.bodies import default_template
-from romo.labeling.hand_refit import HandRefit, most_confident_markers, nearest_fitted, refit_hand_frames
-from romo.labeling.hands import HandRig
+from romo.labeling.hand_refit import HandRefit, most_confident_markers, refit_hand_frames
+from romo.labeling.hands import HandRig, nearest_fitted
 
 
 @pytest.fixture(scope="module")

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from romo.labeling.hands import HandRig, fit_hand_frames, steady_rotations
+from romo.labeling.hands import HandRig, fit_hand_frames, nearest_fitted, steady_rotations
 
 
 @dataclass(frozen=True)
@@ -80,21 +80,6 @@ def most_confident_markers(points: np.ndarray, confidences: np.ndarray, min_conf
     picked = np.take_along_axis(points, best[..., None], 1)  # (B, M, 3)
     out[sure] = picked[sure]
     return out
-
-
-def nearest_fitted(fitted: np.ndarray, reach: int) -> tuple[np.ndarray, np.ndarray]:
-    """For frames (B,) with or without a fit: the index of the nearest fitted frame (B,)
-    (ties: the earlier; itself where fitted) and whether it lies within reach frames."""
-    B = len(fitted)
-    t = np.arange(B)
-    idx = np.nonzero(fitted)[0]
-    if not len(idx):
-        return t, np.zeros(B, bool)
-    pos = np.searchsorted(idx, t)
-    before = idx[np.clip(pos - 1, 0, len(idx) - 1)]
-    after = idx[np.clip(pos, 0, len(idx) - 1)]
-    nearest = np.where(np.abs(t - before) <= np.abs(after - t), before, after)
-    return nearest, np.abs(nearest - t) <= reach
 
 
 def refit_hand_frames(points: np.ndarray, confidences: np.ndarray, fallback: np.ndarray, rig: HandRig,

@@ -112,17 +112,26 @@ def fill_missing_frames(R: np.ndarray, t: np.ndarray, ok: np.ndarray) -> tuple[n
     earlier; identity when no frame has a fit); their translation is marked NaN (centre
     those clouds on themselves).
     Returns R, t and `fitted` (B,) bool, the frames that had their own fit."""
-    T = len(ok)
     t2 = t.copy()
     t2[~ok] = np.nan
     if ok.all() or not ok.any():
         return R, t2, ok.copy()
-    idx = np.nonzero(ok)[0]
-    pos = np.searchsorted(idx, np.arange(T))
+    return R[nearest_fitted(ok, len(ok))[0]], t2, ok.copy()
+
+
+def nearest_fitted(fitted: np.ndarray, reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """For frames (B,) with or without a fit: the index of the nearest fitted frame (B,)
+    (ties: the earlier; itself where fitted) and whether it lies within reach frames."""
+    B = len(fitted)
+    t = np.arange(B)
+    idx = np.nonzero(fitted)[0]
+    if not len(idx):
+        return t, np.zeros(B, bool)
+    pos = np.searchsorted(idx, t)
     before = idx[np.clip(pos - 1, 0, len(idx) - 1)]
     after = idx[np.clip(pos, 0, len(idx) - 1)]
-    nearest = np.where(np.abs(np.arange(T) - before) <= np.abs(after - np.arange(T)), before, after)
-    return R[nearest], t2, ok.copy()
+    nearest = np.where(np.abs(t - before) <= np.abs(after - t), before, after)
+    return nearest, np.abs(nearest - t) <= reach
 
 
 def to_hand_frame(points: np.ndarray, mask: np.ndarray, R: np.ndarray, t: np.ndarray, rig: HandRig) -> np.ndarray:
