@@ -510,20 +510,6 @@ def sticky_parts_ref(points, offsets, confidences, groups, radius, ratio):
     return parts
 
 
-def most_confident_markers_naive(points, confidences, min_confidence):
-    """(B, M, 3): per frame and marker the first point of highest confidence, NaN under min_confidence."""
-    B, n, M = confidences.shape
-    out = np.full((B, M, 3), np.nan)
-    for b in range(B):
-        for m in range(M):
-            if n == 0:
-                continue
-            best = max(range(n), key=lambda i: (confidences[b, i, m], -i))
-            if confidences[b, best, m] >= min_confidence:
-                out[b, m] = points[b, best]
-    return out
-
-
 def nearest_fitted_naive(fitted, reach):
     """Per frame the nearest fitted frame (ties: the earlier) and whether it is within reach."""
     B = len(fitted)

@@ -1,27 +1,16 @@
 import numpy as np
 import pytest
 
-from reference import most_confident_markers_naive, nearest_fitted_naive, random_rotations
+from reference import nearest_fitted_naive, random_rotations
 from romo.bodies import default_template
-from romo.labeling.hand_refit import HandRefit, most_confident_markers, refit_hand_frames
+from romo.labeling.hand_refit import HandRefit, refit_hand_frames
 from romo.labeling.hands import HandRig, nearest_fitted
+from romo.labeling.sides import most_confident_points
 
 
 @pytest.fixture(scope="module")
 def rig():
     return HandRig.from_layout(default_template().layout)
-
-
-def test_most_confident_markers_match_a_plain_loop(rng):
-    for B, n, M in ((7, 9, 4), (3, 1, 4), (5, 12, 2)):
-        pts = rng.normal(size=(B, n, 3)).astype(np.float32)
-        conf = rng.random((B, n, M)).astype(np.float32)
-        conf[0, :, 0] = 0.3  # a tie: the first point
-        conf[1] = 0  # padding only
-        got = most_confident_markers(pts, conf, 0.5)
-        np.testing.assert_array_equal(got, most_confident_markers_naive(pts, conf, 0.5).astype(np.float32))
-        assert np.isnan(got[1]).all()
-    assert most_confident_markers(np.zeros((2, 0, 3)), np.zeros((2, 0, 4)), 0.1).shape == (2, 4, 3)
 
 
 def test_nearest_fitted_matches_a_plain_loop(rng):
@@ -46,6 +35,14 @@ def _hand_batch(rig, rng, B=40, n=12):
     return pts, conf, R
 
 
+def _refit(pts, conf, fallback, rig, refit, rate, steady_s, steady_deg):
+    """refit_hand_frames on the markers found as the pipeline finds them."""
+    B, n, _ = pts.shape
+    found = most_confident_points(conf.reshape(B * n, 4), np.repeat(np.arange(B), n), pts.reshape(B * n, 3),
+                                  np.arange(4), B, refit.min_confidence)
+    return refit_hand_frames(found, fallback, rig, refit, rate, steady_s, steady_deg)
+
+
 def _angles(A, B):
     return np.degrees(np.arccos(np.clip((np.einsum("bij,bij->b", A, B) - 1) / 2, -1, 1)))
 
@@ -54,7 +51,7 @@ def test_refit_recovers_the_hand_frames_of_the_markers_found(rig, rng):
     pts, conf, R = _hand_batch(rig, rng)
     fallback = np.broadcast_to(np.eye(3, dtype=np.float32), R.shape)
     # Steady filter off: the frames are random, not a turning hand.
-    got, refitted = refit_hand_frames(pts, conf, fallback, rig, HandRefit(), 120.0, 0.0, 40.0)
+    got, refitted = _refit(pts, conf, fallback, rig, HandRefit(), 120.0, 0.0, 40.0)
     assert refitted.all() and got.dtype == np.float32
     assert _angles(got, R).max() < 2.0  # 0.2 mm of noise on markers 3-9 cm apart
 
@@ -67,13 +64,13 @@ def test_frames_without_a_sure_fit_borrow_a_neighbours_or_keep_the_fallback(rig,
     conf[5:7, :4] *= 0.1  # unsure: within fill_s (6 frames at 120 Hz) of fitted frames
     conf[20:36, [0, 1, 2], [0, 1, 2]] = 0  # only one marker found in 16 frames: beyond reach in the middle
     pts[12, 2] += 0.1  # a wrong pick: the fit's residual is over max_rms
-    got, refitted = refit_hand_frames(pts, conf, fallback, rig, HandRefit(), 120.0, 0.0, 40.0)
+    got, refitted = _refit(pts, conf, fallback, rig, HandRefit(), 120.0, 0.0, 40.0)
     assert refitted[[5, 6, 12, 20, 25, 30, 35]].all()
     assert not refitted[26:30].any()
     np.testing.assert_array_equal(got[26:30], fallback[26:30])
     assert _angles(got[refitted], R[refitted]).max() < 2.0
     # Without the fill, only the frames with a fit of their own.
-    got, refitted = refit_hand_frames(pts, conf, fallback, rig, HandRefit(fill_s=0.0), 120.0, 0.0, 40.0)
+    got, refitted = _refit(pts, conf, fallback, rig, HandRefit(fill_s=0.0), 120.0, 0.0, 40.0)
     assert not refitted[[5, 6, 12, 20, 35]].any() and refitted[[4, 7, 11, 13, 19, 36]].all()
     np.testing.assert_array_equal(got[~refitted], fallback[~refitted])
 
@@ -85,9 +82,9 @@ def test_the_steady_filter_mends_a_fit_to_swapped_markers(rig, rng):
     pts[9, [2, 3]] = pts[9, [3, 2]]  # IHAND and OHAND taken for each other: a fit rolled, its residual in reach
     fallback = np.broadcast_to(np.eye(3, dtype=np.float32), R.shape)
     loose = HandRefit(max_rms=0.5)
-    got, _ = refit_hand_frames(pts, conf, fallback, rig, loose, 120.0, 0.0, 40.0)
+    got, _ = _refit(pts, conf, fallback, rig, loose, 120.0, 0.0, 40.0)
     assert _angles(got[9:10], R[9:10])[0] > 40.0
-    got, _ = refit_hand_frames(pts, conf, fallback, rig, loose, 120.0, 0.125, 40.0)
+    got, _ = _refit(pts, conf, fallback, rig, loose, 120.0, 0.125, 40.0)
     assert _angles(got, R).max() < 2.0
 
 

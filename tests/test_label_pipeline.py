@@ -199,9 +199,9 @@ def test_a_wrong_refit_leaves_the_hand_aligners_frames(monkeypatch):
                                 configs={"hand": {"hand_frame": "own"}})
     calls = []
 
-    def rolled(points, confidences, fallback, *args):
-        calls.append(len(points))
-        return (fallback @ np.diag([1.0, -1.0, -1.0]).astype(np.float32)), np.ones(len(points), bool)
+    def rolled(found, fallback, *args):
+        calls.append(len(found))
+        return (fallback @ np.diag([1.0, -1.0, -1.0]).astype(np.float32)), np.ones(len(found), bool)
 
     monkeypatch.setattr(pipeline, "refit_hand_frames", rolled)
     # One batch at a time: the oracle aligner answers by the order of its calls.

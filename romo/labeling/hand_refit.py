@@ -67,29 +67,15 @@ class HandRefit:
             raise ValueError(f"HandRefit.passes: expected an int >= 1, got {self.passes!r}")
 
 
-def most_confident_markers(points: np.ndarray, confidences: np.ndarray, min_confidence: float) -> np.ndarray:
-    """(B, M, 3) per frame and marker the point (points (B, n, 3)) with that marker's
-    highest confidence (confidences (B, n, M), 0 for padding), NaN where that
-    confidence is under min_confidence (or the frame has no point)."""
-    B, n, M = confidences.shape
-    out = np.full((B, M, 3), np.nan, np.float32)
-    if not n:
-        return out
-    best = confidences.argmax(1)  # (B, M)
-    sure = np.take_along_axis(confidences, best[:, None], 1)[:, 0] >= min_confidence
-    picked = np.take_along_axis(points, best[..., None], 1)  # (B, M, 3)
-    out[sure] = picked[sure]
-    return out
-
-
-def refit_hand_frames(points: np.ndarray, confidences: np.ndarray, fallback: np.ndarray, rig: HandRig,
-                      refit: HandRefit, rate: float, steady_s: float, steady_deg: float) -> tuple[np.ndarray, np.ndarray]:
+def refit_hand_frames(found: np.ndarray, fallback: np.ndarray, rig: HandRig, refit: HandRefit, rate: float,
+                      steady_s: float, steady_deg: float) -> tuple[np.ndarray, np.ndarray]:
     """Hand frames fitted to the wrist and hand-back markers a first pass found.
 
     Args:
-        points: (B, n, 3) metres, a batch's frames (each centred; mirrored for a left hand).
-        confidences: (B, n, 4) each point's confidence for the hand's IWR, OWR, IHAND and
-            OHAND (HandRig.wrist_index order), 0 for padding.
+        found: (B, 4, 3) metres, per frame the hand's IWR, OWR, IHAND and OHAND
+            (HandRig.wrist_index order) as found (each marker's most confident point, at
+            least refit.min_confidence: sides.most_confident_points), NaN where not found;
+            in the batch's centred frames, mirrored for a left hand.
         fallback: (B, 3, 3) the rotations to keep where no fit reaches (the hand aligner's).
         rate: frames per second (fill_s and steady_s in frames).
         steady_s, steady_deg: the steady filter's window and threshold (LabelConfig.hand_steady_s
@@ -97,9 +83,7 @@ def refit_hand_frames(points: np.ndarray, confidences: np.ndarray, fallback: np.
     Returns:
         R (B, 3, 3) float32 and refitted (B,) bool: the frames whose rotation is a fit's.
     """
-    found = most_confident_markers(points, confidences, refit.min_confidence)
     R, _, ok = fit_hand_frames(found, rig, max_rms=refit.max_rms)
     R = steady_rotations(R, ok, int(round(steady_s * rate)), steady_deg)
     nearest, near = nearest_fitted(ok, int(round(refit.fill_s * rate)))
-    R = R[nearest]
-    return np.where(near[:, None, None], R, fallback).astype(np.float32), near
+    return np.where(near[:, None, None], R[nearest], fallback).astype(np.float32), near

@@ -561,7 +561,7 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     if hands.mask.any():
         rows, f = _part_confidences(model.hand, hands.points, hands.mask, config.sinkhorn_iters)
         if config.hand_refit is not None and about_centres:
-            rows, f = _refitted_hands(model, conf, body_rows, hands, rows, f, about_centres, mask, slot, frame, config, rate)
+            rows, f = _refitted_hands(model, conf, body_rows, hands, rows, f, about_centres, mask, frame, config, rate)
         _mix_hands(model, conf, feats, body_rows, hands, rows, f, d_body)
     total = conf.sum(1, keepdims=True)
     return conf / np.maximum(total, 1e-12), feats
@@ -616,7 +616,7 @@ def _hand_certainty(hands: _HandBatch, rows: np.ndarray, frame: np.ndarray, n_fi
     return np.stack([np.bincount(at[hands.side == k], best[hands.side == k], minlength=hands.B) for k in (0, 1)])
 
 
-def _refitted_hands(model, conf, body_rows, hands: _HandBatch, rows, f, about_centres, mask, slot, frame,
+def _refitted_hands(model, conf, body_rows, hands: _HandBatch, rows, f, about_centres, mask, frame,
                     config: LabelConfig, rate: float):
     """The hand net's rows and features (H, .) after more passes in hand frames fitted to
     the wrist and hand-back markers the answers so far (first: rows, f) find (hand_refit.py,
@@ -624,25 +624,29 @@ def _refitted_hands(model, conf, body_rows, hands: _HandBatch, rows, f, about_ce
     (_hand_certainty) is higher, pass against pass. conf: the
     mixture (V, L + 1) before the hands' answers; about_centres: per side, the batch's
     points about the hand's centre (B, n, 3) (mirrored for the left hand), the hand
-    aligner's rotation (B, 3, 3) and the points kept for the hand net (B, n)."""
+    aligner's rotation (B, 3, 3) and the points kept for the hand net (B, n); mask (B, n)
+    the batch's valid points, frame (V,) the frame of each."""
     rig = model.rig
     n_finger = len(rig.finger_index["right"])
+    sure = _hand_certainty(hands, rows, frame, n_finger)  # of the answers kept so far
     for _ in range(config.hand_refit.passes):
-        first = conf.copy()
-        _mix_hands(model, first, None, body_rows, hands, rows, f, 0)
-        first /= np.maximum(first.sum(1, keepdims=True), 1e-12)
+        mixed = conf.copy()
+        _mix_hands(model, mixed, None, body_rows, hands, rows, f, 0)
+        mixed /= np.maximum(mixed.sum(1, keepdims=True), 1e-12)
         turned = []
         for side, (about, R, keep) in zip(("left", "right"), about_centres):
-            wrist = np.where(mask[..., None], first[:, np.asarray(rig.wrist_index[side])][np.maximum(slot, 0)], 0)
-            R, _ = refit_hand_frames(about, wrist, R, rig, config.hand_refit, rate, config.hand_steady_s,
+            found = most_confident_points(mixed, frame, about[mask], rig.wrist_index[side], len(about),
+                                          config.hand_refit.min_confidence)
+            R, _ = refit_hand_frames(found, R, rig, config.hand_refit, rate, config.hand_steady_s,
                                      config.hand_steady_deg)
             src = np.einsum("bji,bnj->bni", R, about).astype(np.float32)
             turned.append(repack(src, keep)[0])
         again = hands.with_points(turned)
         rows2, f2 = _part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
-        surer_first = _hand_certainty(hands, rows, frame, n_finger) > _hand_certainty(hands, rows2, frame, n_finger)
-        back = surer_first[hands.side, frame[hands.slots]][:, None]
+        sure2 = _hand_certainty(hands, rows2, frame, n_finger)
+        back = (sure > sure2)[hands.side, frame[hands.slots]][:, None]
         rows, f = np.where(back, rows, rows2), np.where(back, f, f2)
+        sure = np.maximum(sure, sure2)
     return rows, f
 
 
