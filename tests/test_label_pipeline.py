@@ -1142,3 +1142,82 @@ def test_without_jumps_the_turn_guard_changes_nothing():
     assert on.shape == (48, 3, 3) and on.dtype == np.float32
     assert body_rotations(LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}),
                           RawTake(take.points[:0], np.zeros(1, np.int64), take.rate), LabelConfig()).shape == (0, 3, 3)
+
+
+def _refitted_hands_every_hand(model, conf, body_rows, hands, rows, f, about_centres, mask, frame, config, rate):
+    """pipeline._refitted_hands as first written: every hand labeled again in every pass."""
+    from romo.kernels import repack
+    from romo.labeling import pipeline
+    from romo.labeling.sides import most_confident_points
+
+    rig = model.rig
+    n_finger = len(rig.finger_index["right"])
+    sure = pipeline._hand_certainty(hands, rows, frame, n_finger)
+    for _ in range(config.hand_refit.passes):
+        mixed = conf.copy()
+        pipeline._mix_hands(model, mixed, None, body_rows, hands, rows, f, 0)
+        mixed /= np.maximum(mixed.sum(1, keepdims=True), 1e-12)
+        turned = []
+        for side, (about, R, keep) in zip(("left", "right"), about_centres):
+            found = most_confident_points(mixed, frame, about[mask], rig.wrist_index[side], len(about),
+                                          config.hand_refit.min_confidence)
+            R, _ = pipeline.refit_hand_frames(found, R, rig, config.hand_refit, rate, config.hand_steady_s,
+                                              config.hand_steady_deg)
+            turned.append(repack(np.einsum("bji,bnj->bni", R, about).astype(np.float32), keep)[0])
+        again = hands.with_points(turned)
+        rows2, f2 = pipeline._part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
+        sure2 = pipeline._hand_certainty(hands, rows2, frame, n_finger)
+        back = (sure > sure2)[hands.side, frame[hands.slots]][:, None]
+        rows, f = np.where(back, rows, rows2), np.where(back, f, f2)
+        sure = np.maximum(sure, sure2)
+    return rows, f
+
+
+@pytest.mark.parametrize("passes", [1, 2, 3])
+def test_the_refit_labels_again_only_the_hands_whose_frame_moved(monkeypatch, passes):
+    # A hand whose refitted frame is that of the pass before gets the same answer again,
+    # so the pipeline does not ask the hand net twice: the confidences must be those of
+    # labeling every hand in every pass, with fewer hands through the net.
+    from romo.labeling import pipeline
+    from romo.labeling.hand_refit import HandRefit
+    from romo.synth.corrupt import PROFILES
+
+    # Jitter of 5 mm and the grab profile's ghosts move the markers found from frame to frame.
+    noisy = dataclasses.replace(PROFILES["grab"], body_occlusion=0.0, hand_occlusion=0.0)
+    take = still_take(frames=48, profile=noisy, seed=3)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    model = load_model()
+    cfg = LabelConfig(batch_frames=24, workers=1, hand_refit=HandRefit(passes=passes))
+    fits = pipeline.refit_hand_frames
+    calls = []
+
+    def some_moved(found, fallback, *args):
+        # From the second refit on, the right hand's first 6 frames of each batch turn a
+        # little further each pass (the steady fits of a still take would not move at all).
+        R, fitted = fits(found, fallback, *args)
+        later = len(calls) % (2 * passes)
+        calls.append(len(found))
+        if later >= 2 and later % 2:
+            c, s = np.cos(0.02 * later), np.sin(0.02 * later)
+            R = R.copy()
+            R[:6] = R[:6] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], np.float32)
+        return R, fitted
+
+    monkeypatch.setattr(pipeline, "refit_hand_frames", some_moved)
+    clouds = []
+    scores = model.hand.scores
+    monkeypatch.setattr(model.hand, "scores", lambda points, mask: clouds.append(len(points)) or scores(points, mask))
+    conf, feats = pipeline.network_confidences(model, raw, cfg)
+    skipped = list(clouds)
+    clouds.clear()
+    calls.clear()
+    monkeypatch.setattr(pipeline, "_refitted_hands", _refitted_hands_every_hand)
+    conf_all, feats_all = pipeline.network_confidences(model, raw, cfg)
+    np.testing.assert_allclose(conf, conf_all, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(feats, feats_all, rtol=0, atol=1e-4)
+    assert (conf.argmax(1) == conf_all.argmax(1)).all()
+    # Labeling every hand: both hands of a batch (2 x 24 clouds) in the first pass and each refit.
+    assert clouds == [48] * (1 + passes) * 2
+    # Only the hands that moved: all of them in the first refit (fitted frames replace the
+    # hand aligner's), then the 6 turned right hands per batch.
+    assert skipped == ([48, 48] + [6] * (passes - 1)) * 2

@@ -625,24 +625,40 @@ def _refitted_hands(model, conf, body_rows, hands: _HandBatch, rows, f, about_ce
     mixture (V, L + 1) before the hands' answers; about_centres: per side, the batch's
     points about the hand's centre (B, n, 3) (mirrored for the left hand), the hand
     aligner's rotation (B, 3, 3) and the points kept for the hand net (B, n); mask (B, n)
-    the batch's valid points, frame (V,) the frame of each."""
+    the batch's valid points, frame (V,) the frame of each.
+
+    A hand whose frame in a pass is the one of the pass before (most of them from the
+    second pass on: the markers found are the same) would get the same answer again, so
+    the net runs only on the hands whose frame moved, and the passes stop when none did."""
     rig = model.rig
     n_finger = len(rig.finger_index["right"])
     sure = _hand_certainty(hands, rows, frame, n_finger)  # of the answers kept so far
+    cloud = np.nonzero(hands.mask)[0]  # (H,) each point's cloud among the 2B (left hands, then right)
+    before = [R for _, R, _ in about_centres]  # per side, the hand frames of the last pass
     for _ in range(config.hand_refit.passes):
         mixed = conf.copy()
         _mix_hands(model, mixed, None, body_rows, hands, rows, f, 0)
         mixed /= np.maximum(mixed.sum(1, keepdims=True), 1e-12)
-        turned = []
-        for side, (about, R, keep) in zip(("left", "right"), about_centres):
+        turned, moved = [], []
+        for k, (side, (about, R, keep)) in enumerate(zip(("left", "right"), about_centres)):
             found = most_confident_points(mixed, frame, about[mask], rig.wrist_index[side], len(about),
                                           config.hand_refit.min_confidence)
             R, _ = refit_hand_frames(found, R, rig, config.hand_refit, rate, config.hand_steady_s,
                                      config.hand_steady_deg)
+            moved.append(np.any(R != before[k], axis=(1, 2)))
+            before[k] = R
             src = np.einsum("bji,bnj->bni", R, about).astype(np.float32)
             turned.append(repack(src, keep)[0])
+        moved = np.concatenate(moved)  # (2B,)
+        redo = moved[cloud]
+        if not redo.any():
+            break
         again = hands.with_points(turned)
-        rows2, f2 = _part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
+        width = int(again.mask[moved].sum(1).max())  # the clouds are packed to the front
+        new_rows, new_f = _part_confidences(model.hand, again.points[moved, :width], again.mask[moved, :width],
+                                            config.sinkhorn_iters)
+        rows2, f2 = rows.copy(), f.copy()
+        rows2[redo], f2[redo] = new_rows, new_f
         sure2 = _hand_certainty(hands, rows2, frame, n_finger)
         back = (sure > sure2)[hands.side, frame[hands.slots]][:, None]
         rows, f = np.where(back, rows, rows2), np.where(back, f, f2)
