@@ -169,7 +169,6 @@ def test_steady_hand_rotations_mend_frames_the_hand_aligner_sees_rolled():
                                   take.labels[~rolled_right & (take.labels >= 63)])
 
 
-
 def test_refitted_hand_frames_mend_a_hand_aligner_wrong_throughout():
     # The hand aligner gives the left hand's rotation for the right one in every frame:
     # alone that loses the right fingers. Fitted to the wrist and hand-back markers the
@@ -207,9 +206,10 @@ def test_a_wrong_refit_leaves_the_hand_aligners_frames(monkeypatch):
     # One batch at a time: the oracle aligner answers by the order of its calls.
     out = label_take(RawTake(take.points, take.offsets, take.rate), model,
                      LabelConfig(batch_frames=10, use_tracklets=False, workers=1))
-    # Both hands of both batches went through every pass.
+    # Both hands of both batches were fitted in every pass.
     assert calls == [10, 10] * LabelConfig().hand_refit.passes + [10, 10] * LabelConfig().hand_refit.passes
     np.testing.assert_array_equal(out.point_labels, take.labels)
+
 
 def test_a_hand_aligner_needs_a_hand_net_in_its_frames():
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True)

@@ -111,7 +111,8 @@ class LabelConfig:
     hand_refit: with a hand aligner, the hand frames fitted again to the wrist and
         hand-back markers the first pass found, the hand net run again in them, and per
         frame and hand the pass it is surer under kept (romo.labeling.hand_refit,
-        _staged_batch); None: off. The hand net runs 1 + HandRefit.passes times.
+        _staged_batch); None: off. The hand net runs once, then once per pass on the
+        hands whose fitted frame moved since the pass before.
     """
 
     batch_frames: int = 256
@@ -639,21 +640,20 @@ def _refitted_hands(model, conf, body_rows, hands: _HandBatch, rows, f, about_ce
         mixed = conf.copy()
         _mix_hands(model, mixed, None, body_rows, hands, rows, f, 0)
         mixed /= np.maximum(mixed.sum(1, keepdims=True), 1e-12)
-        turned, moved = [], []
-        for k, (side, (about, R, keep)) in enumerate(zip(("left", "right"), about_centres)):
+        moved = []
+        for k, (side, (about, R, _)) in enumerate(zip(("left", "right"), about_centres)):
             found = most_confident_points(mixed, frame, about[mask], rig.wrist_index[side], len(about),
                                           config.hand_refit.min_confidence)
             R, _ = refit_hand_frames(found, R, rig, config.hand_refit, rate, config.hand_steady_s,
                                      config.hand_steady_deg)
             moved.append(np.any(R != before[k], axis=(1, 2)))
             before[k] = R
-            src = np.einsum("bji,bnj->bni", R, about).astype(np.float32)
-            turned.append(repack(src, keep)[0])
         moved = np.concatenate(moved)  # (2B,)
         redo = moved[cloud]
         if not redo.any():
             break
-        again = hands.with_points(turned)
+        again = hands.with_points([repack(np.einsum("bji,bnj->bni", R, about).astype(np.float32), keep)[0]
+                                   for R, (about, _, keep) in zip(before, about_centres)])
         width = int(again.mask[moved].sum(1).max())  # the clouds are packed to the front
         new_rows, new_f = _part_confidences(model.hand, again.points[moved, :width], again.mask[moved, :width],
                                             config.sinkhorn_iters)
