@@ -8,10 +8,13 @@ __version__ = "0.1.0"
 
 
 def label(raw_take, model=None, config=None):
-    """Labels a raw take: RawTake (points (P, 3) float32 metres, offsets (T + 1,), rate Hz)
-    -> LabeledTake (markers (T, N, 3) metres with NaN where unseen, the label of every
-    point (-1 ghost), per-point confidences).
+    """Labels a raw take -> LabeledTake (markers (T, N, 3) metres with NaN where unseen, the
+    label of every point (-1 ghost), per-point confidences).
 
+    raw_take: a RawTake (points (P, 3) float32 metres, offsets (T + 1,), rate Hz; from a
+    padded (T, M, 3) array: RawTake.from_padded), or the path of a C3D file, whose
+    points, labeled or not, all go in as one raw cloud (romo.io.c3d.read_c3d; the file
+    is only read).
     model: a LabelingModel or the path of one (None: the default model shipped with
     romo); config: a romo.labeling.pipeline.LabelConfig (None: the defaults).
     """
@@ -21,8 +24,14 @@ def label(raw_take, model=None, config=None):
     from romo.labeling.pipeline import LabelConfig, label_take
     from romo.takes import RawTake
 
+    if isinstance(raw_take, (str, os.PathLike)):
+        from romo.io.c3d import read_c3d
+
+        capture = read_c3d(raw_take)
+        raw_take = RawTake(*capture.raw_cloud(), capture.rate)
     if not isinstance(raw_take, RawTake):
-        raise ValueError(f"raw_take: expected a romo.takes.RawTake, got {type(raw_take).__name__}")
+        raise ValueError(f"raw_take: expected a romo.takes.RawTake or the path of a C3D file, "
+                         f"got {type(raw_take).__name__}")
     if model is None or isinstance(model, (str, os.PathLike)):
         model = load_model(model)
     elif not isinstance(model, LabelingModel):

@@ -1,6 +1,7 @@
 """The takes that flow between stages: plain dataclasses of numpy arrays (metres, Z up, frames first)."""
 from __future__ import annotations
 
+import operator
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,48 @@ class RawTake:
     @property
     def n_frames(self) -> int:
         return len(self.offsets) - 1
+
+    def frame(self, t: int) -> np.ndarray:
+        """(n_t, 3) float32 metres: the points of frame t (a view, not a copy)."""
+        t = operator.index(t)
+        if not -self.n_frames <= t < self.n_frames:
+            raise ValueError(f"frame {t}: expected an index into the take's {self.n_frames} frames")
+        t = t % self.n_frames
+        return self.points[self.offsets[t]:self.offsets[t + 1]]
+
+    @classmethod
+    def from_padded(cls, points, rate: float) -> RawTake:
+        """A raw take from a padded array: points (T, M, 3) metres, frames first, a row with
+        any NaN coordinate not seen in its frame (C3dCapture.unlabeled's layout). Slots
+        carry no identity: they are flattened frame by frame, in slot order. Convert
+        millimetres to metres first (ezc3d's points[:3].T holds the file's units)."""
+        pts = np.asarray(points)
+        if pts.ndim != 3 or pts.shape[2] != 3:
+            raise ValueError(f"points: expected a padded array (T, M, 3) in metres, got shape {pts.shape}")
+        if not np.issubdtype(pts.dtype, np.floating):
+            raise ValueError(f"points: expected floats (NaN for a point not seen), got dtype {pts.dtype}")
+        seen = ~np.isnan(pts).any(-1)
+        if np.isinf(pts[seen]).any():
+            t, m = np.argwhere(np.isinf(pts).any(-1) & seen)[0]
+            raise ValueError(f"points: frame {t}, slot {m} is {pts[t, m].tolist()}; expected finite "
+                             "coordinates, or NaN for a point not seen")
+        offsets = np.r_[0, np.cumsum(seen.sum(1))].astype(np.int64)
+        return cls(pts[seen].astype(np.float32), offsets, rate)
+
+    @classmethod
+    def from_frames(cls, frames, rate: float) -> RawTake:
+        """A raw take from one (n_t, 3) array of points (metres) per frame; n_t may be 0."""
+        arrays = []
+        for t, f in enumerate(frames):
+            a = np.asarray(f, np.float32)
+            if a.size == 0:
+                a = a.reshape(0, 3)
+            if a.ndim != 2 or a.shape[1] != 3:
+                raise ValueError(f"frames[{t}]: expected an (n, 3) array of points in metres, got shape {a.shape}")
+            arrays.append(a)
+        counts = [len(a) for a in arrays]
+        points = np.concatenate(arrays) if arrays else np.zeros((0, 3), np.float32)
+        return cls(points, np.r_[0, np.cumsum(counts)].astype(np.int64), rate)
 
 
 @dataclass(frozen=True, eq=False)

@@ -62,8 +62,10 @@ def test_romo_label_function_checks_its_input(tmp_path):
 
     raw = RawTake(np.zeros((0, 3), np.float32), np.zeros(3, np.int64), 120.0)
     assert romo.label(raw).markers.shape == (2, 73, 3)
-    with pytest.raises(ValueError, match="RawTake"):
+    with pytest.raises(ValueError, match="RawTake or the path of a C3D file"):
         romo.label(np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="no such file"):
+        romo.label(tmp_path / "none.c3d")
     with pytest.raises(ValueError, match="LabelingModel"):
         romo.label(raw, model=42)
     with pytest.raises(ValueError, match="no such labeling model"):
@@ -83,16 +85,61 @@ def test_benchmark_script_prints_one_line_per_kernel():
         assert abs(float(fields["speedup"]) - float(fields["ref_s"]) / float(fields["romo_s"])) < 0.02 * float(fields["speedup"]) + 0.01
 
 
-def test_example_and_notebook_run():
-    subprocess.run([sys.executable, str(ROOT / "examples" / "kernels_tour.py")], check=True, capture_output=True, timeout=120)
+def _run_notebook(name: str) -> dict:
+    """The namespace left by a notebook's code cells, run in order."""
     import json
 
-    nb = json.loads((ROOT / "notebooks" / "kernels_tour.ipynb").read_text())
+    nb = json.loads((ROOT / "notebooks" / name).read_text())
     namespace: dict = {}
     for cell in nb["cells"]:
         if cell["cell_type"] == "code":
-            exec(compile("".join(cell["source"]), "notebook", "exec"), namespace)  # noqa: S102
-    assert namespace["ids"].max() > 0
+            exec(compile("".join(cell["source"]), name, "exec"), namespace)  # noqa: S102
+    return namespace
+
+
+def test_example_and_notebook_run():
+    subprocess.run([sys.executable, str(ROOT / "examples" / "kernels_tour.py")], check=True, capture_output=True, timeout=120)
+    assert _run_notebook("kernels_tour.ipynb")["ids"].max() > 0
+
+
+def test_labeling_example_and_notebook_run(tmp_path):
+    out = subprocess.run([sys.executable, str(ROOT / "examples" / "label_take.py"), "--frames", "120", "--out", str(tmp_path)],
+                         check=True, capture_output=True, text=True, timeout=300).stdout
+    assert "labels from the C3D file: 100.0% the array's" in out
+    assert {p.name for p in tmp_path.iterdir()} == {"raw.c3d", "labeled.c3d", "labeled.trc"}
+    ns = _run_notebook("labeling.ipynb")
+    assert ns["labeled"].markers.shape == (240, 73, 3) and len(ns["trajectories"]) == 73
+    body, hands = ns["scores"]["tracklets"]
+    assert body > 0.97 and hands > 0.9  # measured 1.000 / 0.999 (eighteenth release)
+
+
+def test_romo_label_reads_a_c3d_file_as_its_raw_cloud(tmp_path):
+    import numpy as np
+
+    import romo
+    from romo.bodies import default_template
+    from romo.demo import procedural_motion
+    from romo.io.c3d import read_c3d, write_c3d
+    from romo.synth.corrupt import CorruptionProfile
+    from romo.synth.takes import make_take
+    from romo.takes import RawTake
+
+    take = make_take(default_template(), procedural_motion(40), CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0))
+    cloud = np.full((take.n_frames, 90, 3), np.nan, np.float32)
+    for t in range(take.n_frames):
+        pts = take.points[take.offsets[t]:take.offsets[t + 1]]
+        cloud[t, :len(pts)] = pts[::-1]
+    path = tmp_path / "raw.c3d"
+    write_c3d(path, [f"*{m}" for m in range(90)], cloud, take.rate)
+    before = path.read_bytes()
+    from_file = romo.label(path)
+    capture = read_c3d(path)
+    expected = romo.label(RawTake(*capture.raw_cloud(), capture.rate))
+    np.testing.assert_array_equal(from_file.point_labels, expected.point_labels)
+    np.testing.assert_array_equal(from_file.markers, expected.markers)
+    assert path.read_bytes() == before  # only read
+    # The file's cloud is the array's, to float32 rounding of millimetres.
+    np.testing.assert_allclose(capture.raw_cloud()[0], RawTake.from_padded(cloud, take.rate).points, atol=1e-6)
 
 
 def test_cli_synth_and_info(shared_data, tmp_path, monkeypatch, capsys):

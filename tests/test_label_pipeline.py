@@ -350,6 +350,42 @@ def test_raw_takes_reject_what_is_not_a_cloud():
             RawTake(points, offsets, rate)
 
 
+def test_raw_takes_from_padded_arrays_and_frame_lists():
+    rng = np.random.default_rng(4)
+    padded = rng.normal(size=(5, 4, 3))
+    padded[rng.random((5, 4)) < 0.4] = np.nan
+    padded[1] = np.nan  # an empty frame
+    padded[3, 2, 1] = np.nan  # one NaN coordinate: the point is not seen
+    raw = RawTake.from_padded(padded, 120.0)
+    # Reference: the seen rows of each frame in slot order, one by one.
+    expected = [[p for p in frame if np.isfinite(p).all()] for frame in padded]
+    assert raw.points.dtype == np.float32 and raw.n_frames == 5 and raw.rate == 120.0
+    assert np.diff(raw.offsets).tolist() == [len(e) for e in expected]
+    for t, e in enumerate(expected):
+        np.testing.assert_array_equal(raw.frame(t), np.asarray(e, np.float32).reshape(-1, 3))
+    np.testing.assert_array_equal(raw.frame(-1), raw.frame(4))
+    again = RawTake.from_frames([raw.frame(t) for t in range(raw.n_frames)], raw.rate)
+    np.testing.assert_array_equal(again.points, raw.points)
+    np.testing.assert_array_equal(again.offsets, raw.offsets)
+    assert RawTake.from_frames([[], np.zeros((2, 3))], 60.0).offsets.tolist() == [0, 0, 2]
+    assert RawTake.from_frames([], 60.0).n_frames == 0
+    for bad, message in ((np.zeros((5, 3)), r"padded array \(T, M, 3\)"), (np.zeros((2, 3, 2)), r"\(T, M, 3\)"),
+                         (np.zeros((2, 3, 3), int), "expected floats"),
+                         (np.where(np.arange(3)[None, :, None] == 1, np.inf, np.zeros((2, 3, 3))), "frame 0, slot 1")):
+        with pytest.raises(ValueError, match=message):
+            RawTake.from_padded(bad, 120.0)
+    with pytest.raises(ValueError, match="rate must be > 0"):
+        RawTake.from_padded(padded, 0.0)
+    with pytest.raises(ValueError, match=r"frames\[1\]: expected an \(n, 3\) array"):
+        RawTake.from_frames([np.zeros((2, 3)), np.zeros((2, 2))], 120.0)
+    with pytest.raises(ValueError, match="point 1 is .*nan"):
+        RawTake.from_frames([np.array([[0, 0, 0], [np.nan, 0, 0]])], 120.0)
+    with pytest.raises(ValueError, match="frame 5: expected an index into the take's 5 frames"):
+        raw.frame(5)
+    with pytest.raises(TypeError):
+        raw.frame(1.5)
+
+
 def test_points_not_in_metres_are_refused():
     take = still_take(frames=10)
     model = LabelingModel.untrained(sizes={n: (8, 1) for n in LabelingModel.NETS})
