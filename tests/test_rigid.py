@@ -171,14 +171,15 @@ def test_votes_let_the_check_mend_a_long_swap_of_two_crossing_markers(rng):
                                   check_labels(points, offsets, pred, 8))
 
 
-def check_labels_naive(points, offsets, labels, n_labels, check):
-    """Point by point, then frame by frame and label by label (the module's rules), pass by pass."""
+def check_labels_naive(points, offsets, labels, n_labels, check, misfit_labels=None):
+    """Point by point, then frame by frame and label by label (the module's rules), pass by
+    pass. misfit_labels: (N,) bool, the labels a doubtful point may be moved to (None: any)."""
     for _ in range(check.passes):
-        labels = _one_pass_naive(points, offsets, labels, n_labels, check)
+        labels = _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels)
     return labels
 
 
-def _one_pass_naive(points, offsets, labels, n_labels, check):
+def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None):
     markers = labeled_markers(points, offsets, labels, n_labels)
     pairs = rigid_pairs(markers, check)
     out = labels.copy()
@@ -220,28 +221,37 @@ def _one_pass_naive(points, offsets, labels, n_labels, check):
                 out[a], out[b] = labels[b], labels[a]
         labels = out.copy()
         markers = labeled_markers(points, offsets, labels, n_labels)
+    doubtful = {}  # point -> its residual, for the fill from misfits
     for t in range(T):
         for p in range(offsets[t], offsets[t + 1]):
             if labels[p] >= 0:
                 r, n = residual(points[p], t, labels[p], markers)
                 if n >= 2 and r > check.reject:
                     out[p] = -1
+                elif n >= 2 and r > check.swap_above:
+                    doubtful[p] = r
     markers = labeled_markers(points, offsets, out, n_labels)
     fills = {}
     for t in range(T):
-        # Free: unlabeled, or (fill_from_unchecked) labeled with no partner seen to check it.
-        free = [p for p in range(offsets[t], offsets[t + 1])
-                if out[p] < 0 or (check.fill_from_unchecked and residual(points[p], t, out[p], markers)[1] == 0)]
+        # Free: unlabeled, or (fill_from_unchecked) labeled with no partner seen to check it,
+        # or (fill_from_misfits) doubtful, with its own residual to beat.
+        own = {}
+        for p in range(offsets[t], offsets[t + 1]):
+            if out[p] < 0 or (check.fill_from_unchecked and residual(points[p], t, out[p], markers)[1] == 0):
+                own[p] = np.inf
+            elif check.fill_from_misfits and p in doubtful:
+                own[p] = doubtful[p]
         claims = []
         for i in range(n_labels):
+            free = [p for p in own if np.isinf(own[p]) or misfit_labels is None or misfit_labels[i]]
             if np.isfinite(markers[t, i, 0]) or not free:
                 continue
             scored = [(residual(points[p], t, i, markers), p) for p in free]
-            if scored[0][0][1] < 3:
+            if scored[0][0][1] < check.fill_partners:
                 continue
             scores = sorted((s[0], p) for s, p in scored)
             best, second = scores[0][0], scores[1][0] if len(scores) > 1 else np.inf
-            if best < check.accept and second >= check.margin * best:
+            if best < check.accept and second >= check.margin * best and best < check.swap_gain * own[scores[0][1]]:
                 claims.append((scores[0][1], best, i))
         for p, s, i in sorted(claims, key=lambda c: (c[0], c[1])):
             fills.setdefault(p, i)
@@ -279,12 +289,17 @@ def test_check_labels_matches_the_naive_loops(rng):
             pred[idx[truth[idx] == 3]] = -1
             pred[real[0]] = 3
             given_3.append(real[0])
-    for check in (RigidCheck(min_frames=20), RigidCheck(min_frames=20, fill_from_unchecked=False),
-                  RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20, passes=1),
-                  RigidCheck(margin=1.0, accept=0.05, min_frames=20, sample_frames=40, passes=2, swap_above=np.inf),
-                  RigidCheck(min_frames=20, swap_above=0.0, swap_gain=0.9, passes=1)):
-        got = check_labels(points, offsets, pred, 16, check)
-        want = check_labels_naive(points, offsets, pred, 16, check)
+    some = np.arange(16) % 3 != 0  # the labels a doubtful point may move to, in the last case
+    for check, targets in ((RigidCheck(min_frames=20), None), (RigidCheck(min_frames=20, fill_from_unchecked=False), None),
+                           (RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20, passes=1), None),
+                           (RigidCheck(margin=1.0, accept=0.05, min_frames=20, sample_frames=40, passes=2,
+                                       swap_above=np.inf), None),
+                           (RigidCheck(min_frames=20, swap_above=0.0, swap_gain=0.9, passes=1), None),
+                           (RigidCheck(min_frames=20, fill_partners=3, fill_from_misfits=False), None),
+                           (RigidCheck(min_frames=20, fill_partners=1, swap_above=0.001), some),
+                           (RigidCheck(min_frames=20, swap_above=0.001, accept=0.05, margin=1.0), None)):
+        got = check_labels(points, offsets, pred, 16, check, misfit_labels=targets)
+        want = check_labels_naive(points, offsets, pred, 16, check, targets)
         np.testing.assert_array_equal(got, want)
         assert _one_point_per_label_and_frame(got, offsets)
         # The rules are exercised: some labels dropped, some filled, some exchanged, and
@@ -318,6 +333,35 @@ def test_a_missing_label_takes_its_marker_back_from_a_label_nothing_checks(rng):
     np.testing.assert_array_equal(off[planted], 3)
     # A marker that label 3 holds while no label is missing stays (nothing claims it).
     np.testing.assert_array_equal(check_labels(points, offsets, truth, 16), truth)
+
+
+def test_a_missing_label_takes_its_marker_back_from_a_label_that_misfits_it(rng):
+    # Label 2 sits 1.6 cm from label 1 on its segment (a thumb's base beside a hand-back
+    # marker). In every sixth frame marker 1 is hidden and marker 2's point is called 1:
+    # it fits label 1 worse than swap_above but not past reject, so neither the exchange
+    # nor the reject moves it, while label 2, missing, fits it at the jitter's level.
+    markers = _rigid_take(rng, T=120)
+    along = markers[0, 0] - markers[0, 1]
+    markers[:, 2] = markers[:, 1] + 0.016 / np.linalg.norm(along) * (markers[:, 0] - markers[:, 1])
+    points, offsets, truth = _cloud(markers, rng, drop=0.0)
+    keep = np.ones(len(points), bool)
+    for t in range(0, 120, 6):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        keep[idx[truth[idx] == 1]] = False
+    points, truth = points[keep], truth[keep]
+    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
+    frame = np.repeat(np.arange(120), np.diff(offsets))
+    planted = np.nonzero((truth == 2) & (frame % 6 == 0))[0]
+    pred = truth.copy()
+    pred[planted] = 1
+    out = check_labels(points, offsets, pred, 16)
+    np.testing.assert_array_equal(out, truth)
+    # Without the fill from misfits, or where label 2 may not take a doubtful point, it stays.
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 16, RigidCheck(fill_from_misfits=False)), pred)
+    others = np.arange(16) != 2
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 16, misfit_labels=others), pred)
+    np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 16, RigidCheck()), truth)
+    np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 16, RigidCheck(), others), pred)
 
 
 def test_check_labels_mends_ghosts_misses_and_swaps(rng):
@@ -413,11 +457,14 @@ def test_check_labels_rejects_bad_input(rng):
         check_labels(pts, off, lab, 2, votes=lab.astype(np.float32), voted_labels=np.ones(2, bool))
     with pytest.raises(ValueError, match="voted_labels"):
         check_labels(pts, off, lab, 2, votes=lab, voted_labels=np.ones(3, bool))
+    with pytest.raises(ValueError, match=r"misfit_labels must be \(2,\) bool"):
+        check_labels(pts, off, lab, 2, misfit_labels=np.ones(3, bool))
     for bad in (dict(partners=0), dict(max_spread=0.0), dict(max_distance=-1.0), dict(reject=0.0), dict(accept=-0.1),
                 dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
                 dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5),
                 dict(max_outside=-0.1), dict(max_outside=1.5), dict(max_outside_unvoted=-0.1),
-                dict(max_outside_unvoted=1.5), dict(use_votes=1), dict(fill_from_unchecked=None)):
+                dict(max_outside_unvoted=1.5), dict(use_votes=1), dict(fill_from_unchecked=None),
+                dict(fill_partners=0), dict(fill_partners=1.5), dict(fill_from_misfits=None)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 
@@ -443,7 +490,8 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
         a, b, c = rng.choice(idx[truth[idx] >= 0], 3, replace=False)
         wrong[a], wrong[b], wrong[c] = truth[b], truth[a], -1
     out = check_labels(points, offsets, wrong, N)
-    # measured: 0.39 and 0.44 of the planted errors stay (0.40 and 0.46 without fill_from_unchecked)
+    # measured: 0.34 and 0.41 of the planted errors stay (0.39 and 0.44 with fill_partners 3, the
+    # eighteenth release's; 0.40 and 0.46 also without fill_from_unchecked)
     assert (out != truth).sum() < 0.5 * (wrong != truth).sum()
     assert _one_point_per_label_and_frame(out, offsets)
 

@@ -46,6 +46,8 @@ ABLATIONS = {
         _FULL, rigid=dataclasses.replace(_FULL.rigid, use_votes=False)),
     "rigid check fills from unlabeled points only": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, fill_from_unchecked=False)),
+    "rigid check fills as before (3 partners, no misfits)": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, fill_partners=3, fill_from_misfits=False)),
     "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(

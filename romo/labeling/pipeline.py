@@ -978,11 +978,12 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     if stream is not None:
         labels = pool.labels(ids, off)
         if config.rigid is not None:
-            votes, body_labels = None, None
+            votes, voted_labels = None, None
+            body_labels = None if parts is None else np.asarray(parts) == 0
             if config.rigid.use_votes and parts is not None:
                 votes = own_votes(top_labels, top_conf, dustbin, config.dustbin_weight)
-                body_labels = np.asarray(parts) == 0
-            labels = check_labels(raw.points, off, labels, N, config.rigid, votes, body_labels)
+                voted_labels = body_labels
+            labels = check_labels(raw.points, off, labels, N, config.rigid, votes, voted_labels, body_labels)
     markers = labeled_markers(raw.points, off, labels, N)
     real = labels >= 0
     own = top_labels == labels[:, None]

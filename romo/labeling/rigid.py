@@ -21,11 +21,13 @@ them), and each labeled point can be tested against them in its own frame:
 3. reject: a point whose residual exceeds `reject` loses its label (a ghost near the
    body taking an occluded marker's label);
 4. fill (_fills): a label missing from a frame goes to a free point of that frame
-   whose residual over at least three seen partners is under `accept` and clearly the
-   best (the next free point's at least `margin` times larger), each point to at most
-   one label (the one it fits best); free are the unlabeled points and, with
+   whose residual over at least `fill_partners` seen partners is under `accept` and
+   clearly the best (the next free point's at least `margin` times larger), each point
+   to at most one label (the one it fits best); free are the unlabeled points and, with
    `fill_from_unchecked`, those whose label no partner seen in their frame can check
-   (a thumb's label on a hand-back marker while that marker's own label is missing);
+   (a thumb's label on a hand-back marker while that marker's own label is missing),
+   and with `fill_from_misfits` the doubtful ones of step 2, when the missing label
+   halves their residual (`swap_gain`);
 5. again, `passes` rounds in all, each with pairs learned from the labels the round
    before left.
 
@@ -41,7 +43,6 @@ import numpy as np
 from romo import kernels
 
 MIN_REJECT_PARTNERS = 2  # partners seen in the frame before a label can be rejected
-MIN_FILL_PARTNERS = 3  # partners seen in the frame before a missing label can be filled
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,15 @@ class RigidCheck:
         in its frame (that label then goes missing there): nothing checks such a label,
         while the missing one's partners say where its marker is. False: unlabeled
         points only (the ninth to twelfth releases' check).
+    fill_partners: partners of a missing label that must be seen in its frame before
+        the fill may give it a point (3 until the nineteenth release).
+    fill_from_misfits: the fill may also take a doubtful point (its residual over
+        swap_above with at least 2 partners seen, as the exchanges have them) for a
+        missing label that cuts its residual to under swap_gain of it; in label_batches
+        only for the body's labels (check_labels' misfit_labels), since finger pairs bend.
+        A thumb's label on a hand-back marker whose own label is missing, where the
+        thumb's label has a partner to check it, moves this way. False: as before the
+        nineteenth release.
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
@@ -96,6 +106,8 @@ class RigidCheck:
     max_outside_unvoted: float = 0.25
     use_votes: bool = True
     fill_from_unchecked: bool = True
+    fill_partners: int = 2
+    fill_from_misfits: bool = True
     passes: int = 3
 
     def __post_init__(self):
@@ -118,6 +130,10 @@ class RigidCheck:
             "use_votes": (self.use_votes, "True or False", isinstance(self.use_votes, (bool, np.bool_))),
             "fill_from_unchecked": (self.fill_from_unchecked, "True or False",
                                     isinstance(self.fill_from_unchecked, (bool, np.bool_))),
+            "fill_partners": (self.fill_partners, "an int >= 1",
+                              isinstance(self.fill_partners, (int, np.integer)) and self.fill_partners >= 1),
+            "fill_from_misfits": (self.fill_from_misfits, "True or False",
+                                  isinstance(self.fill_from_misfits, (bool, np.bool_))),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -267,16 +283,25 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
     return a[keep], b[keep]
 
 
-def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.ndarray, np.ndarray]:
+def _fills(points, offsets, frame, labels, markers, pairs, check, residual=None, seen=None,
+           misfit_labels=None) -> tuple[np.ndarray, np.ndarray]:
     """(point ids, label ids) of the free points that take a missing label (see the module):
     the unlabeled ones and, with check.fill_from_unchecked, those whose label has no
-    partner seen in their frame."""
+    partner seen in their frame; with check.fill_from_misfits, also the doubtful ones
+    (as in _exchanges: residual (P,) over check.swap_above with seen (P,) at least
+    MIN_REJECT_PARTNERS partners), when the missing label cuts their residual to under
+    check.swap_gain of it and is one of misfit_labels ((N,) bool; None: any)."""
     seen_partners = (pairs.valid[None] & np.isfinite(markers[:, pairs.partners, 0])).sum(2)  # (T, N)
     free = labels < 0
     if check.fill_from_unchecked:
         free |= seen_partners[frame, np.maximum(labels, 0)] == 0
+    own = np.full(len(labels), np.inf)
+    if check.fill_from_misfits and residual is not None:
+        misfit = (labels >= 0) & ~free & (seen >= MIN_REJECT_PARTNERS) & (residual > check.swap_above)
+        free |= misfit
+        own[misfit] = residual[misfit]
     free = np.nonzero(free)[0]
-    missing_t, missing_l = np.nonzero(np.isnan(markers[..., 0]) & (seen_partners >= MIN_FILL_PARTNERS))
+    missing_t, missing_l = np.nonzero(np.isnan(markers[..., 0]) & (seen_partners >= check.fill_partners))
     if not len(free) or not len(missing_t):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     # Every (free point, missing label) pair of the same frame.
@@ -288,6 +313,9 @@ def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.nd
     within = np.arange(len(cand_point)) - np.repeat(np.cumsum(per_point) - per_point, per_point)
     cand_slot = start + within  # index into missing_t / missing_l
     cand_label = missing_l[cand_slot]
+    if misfit_labels is not None:  # a doubtful point may move to these labels only
+        keep = np.isinf(own[cand_point]) | np.asarray(misfit_labels)[cand_label]
+        cand_point, cand_slot, cand_label = cand_point[keep], cand_slot[keep], cand_label[keep]
     if not len(cand_point):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     score = _median_residuals(points[cand_point], frame[cand_point], cand_label, markers, pairs)[0].astype(np.float64)
@@ -299,6 +327,7 @@ def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.nd
     has_second = np.r_[best[1:], len(order)] - best > 1
     second = np.where(has_second, score_sorted[np.minimum(best + 1, len(order) - 1)], np.inf)
     ok = (score_sorted[best] < check.accept) & (second >= check.margin * score_sorted[best])
+    ok &= score_sorted[best] < check.swap_gain * own[cand_point[order[best]]]  # inf for the free ones
     chosen = order[best[ok]]
     if not len(chosen):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -311,7 +340,7 @@ def _fills(points, offsets, frame, labels, markers, pairs, check) -> tuple[np.nd
 
 def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_labels: int,
                  check: RigidCheck = RigidCheck(), votes: np.ndarray | None = None,
-                 voted_labels: np.ndarray | None = None) -> np.ndarray:
+                 voted_labels: np.ndarray | None = None, misfit_labels: np.ndarray | None = None) -> np.ndarray:
     """The labels (P,) int32 after the rigid check (module docstring): doubtful labels
     exchanged, rejected points -1, free points that fit a missing label given it; still
     at most one point per label and frame. points (P, 3) metres,
@@ -327,7 +356,12 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
     unchecked, while the swapped points seldom vote for the labels they were given.
     label_batches gives it for the body's labels: finger pairs that bend lie off their
     median mostly where the labeler is unsure as well, so on the voted frames alone
-    many would pass as rigid (docs/labeling.md has the figures)."""
+    many would pass as rigid (docs/labeling.md has the figures).
+
+    misfit_labels (N,) bool: with check.fill_from_misfits, the only labels a doubtful
+    point may be moved to (None: any); label_batches gives the body's, since finger
+    pairs bend (moved between finger labels, such points made about as many errors as
+    they mended on training-split takes)."""
     points = np.asarray(points, np.float32)
     labels = np.asarray(labels)
     offsets = np.asarray(offsets, np.int64)
@@ -341,8 +375,9 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         votes = np.asarray(votes)
         if votes.shape != labels.shape or votes.dtype.kind not in "iu":
             raise ValueError(f"check_labels: votes must be ({len(labels)},) integers, got shape {votes.shape} {votes.dtype}")
-    if voted_labels is not None and np.shape(voted_labels) != (n_labels,):
-        raise ValueError(f"check_labels: voted_labels must be ({n_labels},) bool, got shape {np.shape(voted_labels)}")
+    for name, given in (("voted_labels", voted_labels), ("misfit_labels", misfit_labels)):
+        if given is not None and np.shape(given) != (n_labels,):
+            raise ValueError(f"check_labels: {name} must be ({n_labels},) bool, got shape {np.shape(given)}")
     out = labels.astype(np.int32, copy=True)
     if not len(points) or n_labels < 2:
         return out
@@ -372,6 +407,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         drop = (out >= 0) & (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)  # moved ones are free
         markers[frame[drop], out[drop]] = np.nan
         out[drop] = -1
-        point, label = _fills(points, offsets, frame, out, markers, pairs, check)
+        residual[drop] = np.nan
+        point, label = _fills(points, offsets, frame, out, markers, pairs, check, residual, seen, misfit_labels)
         out[point] = label
     return out
