@@ -84,8 +84,8 @@ class RigidCheck:
         missing label that cuts its residual to under swap_gain of it; in label_batches
         only for the body's labels (check_labels' misfit_labels), since finger pairs bend.
         A thumb's label on a hand-back marker whose own label is missing, where the
-        thumb's label has a partner to check it, moves this way. False: as before the
-        nineteenth release.
+        thumb's label has a partner to check it, can move this way when it misfits.
+        False: as before the nineteenth release.
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
