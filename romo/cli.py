@@ -119,25 +119,78 @@ def _label_config(args: argparse.Namespace):
                                turn_guard=None if args.no_turn_guard else config.turn_guard)
 
 
+LABEL_FORMATS = ("c3d", "trc", "npz")
+
+
+def _label_outputs(inputs: list[str], output: str, fmt: str | None) -> list[str]:
+    """The output path of each input: `output` itself for one input (a .c3d, .trc or .npz
+    file), else `output` is a folder (made if missing) holding <input stem>.<fmt>. No
+    output may be an input or be written twice."""
+    import os
+
+    if fmt is not None and fmt not in LABEL_FORMATS:
+        raise ValueError(f"--format: expected one of {', '.join(LABEL_FORMATS)}, got {fmt!r}")
+    if len(inputs) == 1 and not os.path.isdir(output):
+        ext = os.path.splitext(output)[1].lower().lstrip(".")
+        if ext not in LABEL_FORMATS:
+            raise ValueError(f"{output}: expected an output ending in .c3d, .trc or .npz, or a folder")
+        if fmt is not None and fmt != ext:
+            raise ValueError(f"--format {fmt} but the output {output} ends in .{ext}")
+        paths = [output]
+    else:
+        if os.path.exists(output) and not os.path.isdir(output):
+            raise ValueError(f"{output}: several inputs need an output folder, and this is a file")
+        paths = [os.path.join(output, os.path.splitext(os.path.basename(i))[0] + "." + (fmt or "c3d")) for i in inputs]
+    taken = {}
+    for i, o in zip(inputs, paths):
+        if os.path.abspath(o) in {os.path.abspath(x) for x in inputs}:
+            raise ValueError(f"{o}: the output must not overwrite an input file")
+        if os.path.abspath(o) in taken:
+            raise ValueError(f"{i} and {taken[os.path.abspath(o)]} would both be written to {o}")
+        taken[os.path.abspath(o)] = i
+    return paths
+
+
 def _label(args: argparse.Namespace) -> int:
     import os
 
     from romo.io.c3d import read_c3d, write_c3d
+    from romo.io.labeled_npz import write_labeled_npz
+    from romo.io.trc import write_trc
     from romo.labeling.model import load_model
     from romo.labeling.pipeline import label_take
     from romo.takes import RawTake
 
-    if os.path.abspath(args.input) == os.path.abspath(args.output):
-        raise ValueError("the output must not overwrite the input file")
+    outputs = _label_outputs(args.input, args.output, args.format)
     config = _label_config(args)
     model = load_model(args.model)
-    cap = read_c3d(args.input)
-    points, offsets = cap.raw_cloud()
-    labeled = label_take(RawTake(points, offsets, cap.rate), model, config)
-    write_c3d(args.output, model.marker_names, labeled.markers, cap.rate)
-    seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
-    print(f"{args.output}: {cap.n_frames} frames, {len(points)} points, {100 * seen:.1f}% labeled")
-    return 0
+    if len(outputs) > 1:
+        os.makedirs(args.output, exist_ok=True)
+    failed = 0
+    for path, out in zip(args.input, outputs):
+        try:
+            cap = read_c3d(path)
+            points, offsets = cap.raw_cloud()
+            raw = RawTake(points, offsets, cap.rate)
+            labeled = label_take(raw, model, config)
+            ext = os.path.splitext(out)[1].lower()
+            if ext == ".npz":
+                write_labeled_npz(out, raw, labeled)
+            elif ext == ".trc":
+                write_trc(out, model.marker_names, labeled.markers, cap.rate)
+            else:
+                write_c3d(out, model.marker_names, labeled.markers, cap.rate)
+        except (ValueError, OSError) as e:
+            if len(outputs) == 1:
+                raise
+            print(f"romo label: {path}: {e} (nothing written)", file=sys.stderr)
+            failed += 1
+            continue
+        seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
+        print(f"{out}: {cap.n_frames} frames, {len(points)} points, {100 * seen:.1f}% labeled")
+    if failed:
+        print(f"romo label: {failed} of {len(outputs)} inputs failed", file=sys.stderr)
+    return 1 if failed else 0
 
 
 def _eval_label(args: argparse.Namespace) -> int:
@@ -274,9 +327,12 @@ def build_parser() -> argparse.ArgumentParser:
                           "held-out ManipNet grasp: labeling of finger motions beyond grasps")
     evl.set_defaults(func=_eval_label)
 
-    lab = sub.add_parser("label", help="label a raw C3D capture (writes a labeled C3D)")
-    lab.add_argument("input")
-    lab.add_argument("-o", "--output", required=True)
+    lab = sub.add_parser("label", help="label raw C3D captures (writes labeled C3D, TRC or npz)")
+    lab.add_argument("input", nargs="+", help="C3D files (only read)")
+    lab.add_argument("-o", "--output", required=True,
+                     help="for one input: a .c3d, .trc or .npz file (npz: the markers with every input point, its "
+                          "label and confidence) or a folder; for several: a folder, made if missing")
+    lab.add_argument("--format", help="c3d (default), trc or npz: the files written into an output folder")
     lab.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
     lab.add_argument("--single-frame", action="store_true", help="no tracklets: every point labeled alone")
     lab.add_argument("--no-features", action="store_true", help="tracklets from positions only (lambda = 0)")

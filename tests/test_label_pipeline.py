@@ -434,6 +434,88 @@ def tiny_model_file(tmp_path):
     return path
 
 
+def _unlabeled_c3d(path, frames=20, seed=0):
+    """An unlabeled C3D file ('*0', '*1', ... trajectories) of a synthetic take's raw cloud; its cloud."""
+    from romo.demo import procedural_motion
+    from romo.io.c3d import write_c3d
+    from romo.synth.corrupt import CorruptionProfile
+    from romo.synth.takes import make_take
+
+    take = make_take(default_template(), procedural_motion(frames, seed=seed),
+                     CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0), seed=seed)
+    counts = np.diff(take.offsets)
+    cloud = np.full((take.n_frames, counts.max(), 3), np.nan, np.float32)
+    for t in range(take.n_frames):
+        cloud[t, :counts[t]] = take.points[take.offsets[t]:take.offsets[t + 1]]
+    write_c3d(path, [f"*{m}" for m in range(cloud.shape[1])], cloud, take.rate)
+    return cloud
+
+
+def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, tmp_path, capsys):
+    from romo.cli import main
+    from romo.io.c3d import read_c3d
+    from romo.io.labeled_npz import read_labeled_npz, write_labeled_npz
+
+    (tmp_path / "in").mkdir()
+    a, b = tmp_path / "in" / "a.c3d", tmp_path / "in" / "b.c3d"
+    _unlabeled_c3d(a, seed=1)
+    _unlabeled_c3d(b, frames=12, seed=2)
+    before = a.read_bytes(), b.read_bytes()
+    model = ["--model", str(tiny_model_file)]
+    # One input: the output's extension says the format.
+    assert main(["label", str(a), "-o", str(tmp_path / "a.npz")] + model) == 0
+    raw, labeled = read_labeled_npz(tmp_path / "a.npz")
+    capture = read_c3d(a)
+    np.testing.assert_array_equal(raw.points, capture.raw_cloud()[0])
+    assert labeled.markers.shape == (20, 73, 3) and labeled.point_labels.shape == (len(raw.points),)
+    assert ((labeled.point_labels >= -1) & (labeled.point_labels < 73)).all()
+    assert main(["label", str(a), "-o", str(tmp_path / "a.trc")] + model) == 0
+    assert (tmp_path / "a.trc").read_text().splitlines()[2].split("\t")[2:4] == ["20", "73"]
+    # Several inputs: a folder, made if missing, one file per input in --format.
+    for fmt, ext in ((None, ".c3d"), ("npz", ".npz"), ("trc", ".trc")):
+        out = tmp_path / f"out_{fmt}"
+        assert main(["label", str(a), str(b), "-o", str(out)] + model + (["--format", fmt] if fmt else [])) == 0
+        assert sorted(p.name for p in out.iterdir()) == ["a" + ext, "b" + ext]
+    assert read_c3d(tmp_path / "out_None" / "b.c3d").n_frames == 12
+    assert (a.read_bytes(), b.read_bytes()) == before
+    capsys.readouterr()
+    # Bad outputs are refused before anything is labeled.
+    (tmp_path / "other").mkdir()
+    twin = tmp_path / "other" / "a.c3d"
+    twin.write_bytes(a.read_bytes())
+    for argv, message in (([str(a), str(b), "-o", str(tmp_path / "a.npz")], "need an output folder"),
+                          ([str(a), str(twin), "-o", str(tmp_path / "twins")], "would both be written"),
+                          ([str(a), "-o", str(a)], "must not overwrite an input"),
+                          ([str(a), str(b), "-o", str(tmp_path / "in")], "must not overwrite an input"),
+                          ([str(a), "-o", str(tmp_path / "a.bvh")], r"ending in .c3d, .trc or .npz"),
+                          ([str(a), "-o", str(tmp_path / "x.c3d"), "--format", "npz"], "--format npz but"),
+                          ([str(a), str(b), "-o", str(tmp_path / "f"), "--format", "bvh"], "--format: expected")):
+        assert main(["label"] + argv + model) == 1
+        assert message in capsys.readouterr().err
+    assert not (tmp_path / "twins").exists() and not (tmp_path / "x.c3d").exists()
+    # A broken input among several: the others are written, it is reported, the status is 1.
+    broken = tmp_path / "in" / "broken.c3d"
+    broken.write_bytes(a.read_bytes()[:600])
+    out = tmp_path / "mixed"
+    assert main(["label", str(a), str(broken), "-o", str(out)] + model) == 1
+    err = capsys.readouterr().err
+    assert "broken.c3d" in err and "nothing written" in err and "1 of 2 inputs failed" in err
+    assert sorted(p.name for p in out.iterdir()) == ["a.c3d"]
+    # The npz reader refuses what is not one of its files, and the writer mismatched takes.
+    np.savez(tmp_path / "plain.npz", x=np.zeros(3))
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    (tmp_path / "text.npz").write_text("not a zip")
+    for path, message in ((tmp_path / "plain.npz", "not a labeled take of romo"),
+                          (tmp_path / "array.npy", "not a labeled take of romo"),
+                          (tmp_path / "text.npz", "cannot read this .npz file"), (tmp_path / "none.npz", "no such file")):
+        with pytest.raises(ValueError, match=message):
+            read_labeled_npz(path)
+    with pytest.raises(ValueError, match="expected the same"):
+        write_labeled_npz(tmp_path / "bad.npz", RawTake(raw.points[:5], np.array([0, 5]), 120.0), labeled)
+    with pytest.raises(ValueError, match="ending in .npz"):
+        write_labeled_npz(tmp_path / "bad.c3d", raw, labeled)
+
+
 @pytest.mark.shared_data
 def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_path, capsys):
     import os

@@ -1,0 +1,55 @@
+"""Labeled takes as .npz: the labeled markers together with the raw cloud they came from,
+so that every input point keeps its label and confidence (metres, frames first)."""
+from __future__ import annotations
+
+import os
+import zipfile
+
+import numpy as np
+
+from romo.takes import LabeledTake, RawTake
+
+FORMAT = "romo-labeled-take-1"
+
+
+def write_labeled_npz(path: str | os.PathLike, raw: RawTake, labeled: LabeledTake) -> None:
+    """Writes a labeled take and its raw cloud to `path` (.npz). Arrays: markers (T, N, 3)
+    float32 metres (NaN: not seen), marker_names (N,), rate, points (P, 3) float32 metres,
+    offsets (T + 1,), point_labels (P,) int32 (-1 ghost), point_confidence (P,) float32.
+    Written whole: a temporary file, then renamed."""
+    if len(labeled.point_labels) != len(raw.points) or labeled.markers.shape[0] != raw.n_frames:
+        raise ValueError(f"labeled take of {labeled.markers.shape[0]} frames and {len(labeled.point_labels)} points "
+                         f"for a raw take of {raw.n_frames} frames and {len(raw.points)} points: expected the same")
+    path = os.fspath(path)
+    if not path.endswith(".npz"):
+        raise ValueError(f"{path}: expected a path ending in .npz")
+    tmp = path[:-4] + ".tmp.npz"
+    np.savez_compressed(tmp, format=np.array(FORMAT), markers=labeled.markers,
+                        marker_names=np.array(labeled.marker_names), rate=np.float64(labeled.rate),
+                        points=raw.points, offsets=raw.offsets, point_labels=labeled.point_labels,
+                        point_confidence=labeled.point_confidence)
+    os.replace(tmp, path)
+
+
+def read_labeled_npz(path: str | os.PathLike) -> tuple[RawTake, LabeledTake]:
+    """(RawTake, LabeledTake) from a file of write_labeled_npz (the file is only read)."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise ValueError(f"{path}: no such file")
+    try:
+        f = np.load(path, allow_pickle=False)
+        a = {}
+        if isinstance(f, np.lib.npyio.NpzFile):  # a .npy holds one array, not ours
+            with f:
+                a = {k: f[k] for k in f.files}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:  # numpy's ValueError: not an npz/npy at all
+        raise ValueError(f"{path}: cannot read this .npz file ({e})") from None
+    if "format" not in a or str(a["format"]) != FORMAT:
+        raise ValueError(f"{path}: not a labeled take of romo (expected format {FORMAT!r})")
+    raw = RawTake(a["points"], a["offsets"], float(a["rate"]))
+    labeled = LabeledTake(a["markers"].astype(np.float32), a["point_labels"].astype(np.int32),
+                          a["point_confidence"].astype(np.float32), tuple(str(n) for n in a["marker_names"]),
+                          float(a["rate"]))
+    if len(labeled.point_labels) != len(raw.points) or labeled.markers.shape != (raw.n_frames, len(labeled.marker_names), 3):
+        raise ValueError(f"{path}: arrays of inconsistent shapes")
+    return raw, labeled
