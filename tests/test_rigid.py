@@ -309,20 +309,24 @@ def test_check_labels_matches_the_naive_loops(rng):
         assert (got[given_3] != 3).any() == check.fill_from_unchecked
 
 
+def _hidden_every_sixth_frame(points, offsets, truth, label):
+    """The cloud without `label`'s marker in frames 0, 6, 12, ...: points, offsets, truth
+    and the frame of each point."""
+    keep = np.ones(len(points), bool)
+    for t in range(0, len(offsets) - 1, 6):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        keep[idx[truth[idx] == label]] = False
+    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
+    return points[keep], offsets, truth[keep], np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+
+
 def test_a_missing_label_takes_its_marker_back_from_a_label_nothing_checks(rng):
     # Label 3 wanders on its segment, so no pair holds it. In every sixth frame its marker
     # is missed and the marker of label 5 is called 3: label 5, missing, takes it back
     # (its partners 4, 6, 7 say where it is), and label 3 goes missing there.
     markers = _wandering(_rigid_take(rng, T=120))
-    points, offsets, truth = _cloud(markers, rng, drop=0.0)
-    keep = np.ones(len(points), bool)
-    for t in range(0, 120, 6):
-        idx = np.arange(offsets[t], offsets[t + 1])
-        keep[idx[truth[idx] == 3]] = False
-    points, truth = points[keep], truth[keep]
-    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
+    points, offsets, truth, frame = _hidden_every_sixth_frame(*_cloud(markers, rng, drop=0.0), label=3)
     pred = truth.copy()
-    frame = np.repeat(np.arange(120), np.diff(offsets))
     planted = np.nonzero((truth == 5) & (frame % 6 == 0))[0]
     pred[planted] = 3
     out = check_labels(points, offsets, pred, 16)
@@ -343,14 +347,7 @@ def test_a_missing_label_takes_its_marker_back_from_a_label_that_misfits_it(rng)
     markers = _rigid_take(rng, T=120)
     along = markers[0, 0] - markers[0, 1]
     markers[:, 2] = markers[:, 1] + 0.016 / np.linalg.norm(along) * (markers[:, 0] - markers[:, 1])
-    points, offsets, truth = _cloud(markers, rng, drop=0.0)
-    keep = np.ones(len(points), bool)
-    for t in range(0, 120, 6):
-        idx = np.arange(offsets[t], offsets[t + 1])
-        keep[idx[truth[idx] == 1]] = False
-    points, truth = points[keep], truth[keep]
-    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
-    frame = np.repeat(np.arange(120), np.diff(offsets))
+    points, offsets, truth, frame = _hidden_every_sixth_frame(*_cloud(markers, rng, drop=0.0), label=1)
     planted = np.nonzero((truth == 2) & (frame % 6 == 0))[0]
     pred = truth.copy()
     pred[planted] = 1
