@@ -504,9 +504,11 @@ def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, 
     # The npz reader refuses what is not one of its files, and the writer mismatched takes.
     np.savez(tmp_path / "plain.npz", x=np.zeros(3))
     np.save(tmp_path / "array.npy", np.zeros(3))
+    np.savez(tmp_path / "partial.npz", format=np.array("romo-labeled-take-1"), markers=labeled.markers)
     (tmp_path / "text.npz").write_text("not a zip")
     for path, message in ((tmp_path / "plain.npz", "not a labeled take of romo"),
                           (tmp_path / "array.npy", "not a labeled take of romo"),
+                          (tmp_path / "partial.npz", "without marker_names, offsets, point_confidence"),
                           (tmp_path / "text.npz", "cannot read this .npz file"), (tmp_path / "none.npz", "no such file")):
         with pytest.raises(ValueError, match=message):
             read_labeled_npz(path)

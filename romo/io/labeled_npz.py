@@ -10,6 +10,7 @@ import numpy as np
 from romo.takes import LabeledTake, RawTake
 
 FORMAT = "romo-labeled-take-1"
+ARRAYS = ("markers", "marker_names", "rate", "points", "offsets", "point_labels", "point_confidence")
 
 
 def write_labeled_npz(path: str | os.PathLike, raw: RawTake, labeled: LabeledTake) -> None:
@@ -46,6 +47,9 @@ def read_labeled_npz(path: str | os.PathLike) -> tuple[RawTake, LabeledTake]:
         raise ValueError(f"{path}: cannot read this .npz file ({e})") from None
     if "format" not in a or str(a["format"]) != FORMAT:
         raise ValueError(f"{path}: not a labeled take of romo (expected format {FORMAT!r})")
+    missing = sorted(set(ARRAYS) - set(a))
+    if missing:
+        raise ValueError(f"{path}: a labeled take without {', '.join(missing)}")
     raw = RawTake(a["points"], a["offsets"], float(a["rate"]))
     labeled = LabeledTake(a["markers"].astype(np.float32), a["point_labels"].astype(np.int32),
                           a["point_confidence"].astype(np.float32), tuple(str(n) for n in a["marker_names"]),
