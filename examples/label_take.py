@@ -51,7 +51,8 @@ def main(argv=None):
 
     # 1. A take: 120 Hz, ghosts and 2 mm jitter, no occlusion (that needs the real statistics).
     template = default_template()
-    take = make_take(template, procedural_motion(args.frames, seed=1), CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0), seed=1)
+    ghosts_only = CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0)
+    take = make_take(template, procedural_motion(args.frames, seed=1), ghosts_only, seed=1)
     cloud, truth = padded_cloud(take)
     print(f"padded cloud {cloud.shape} (T, M, 3) metres, {np.isfinite(cloud[..., 0]).sum(1).mean():.1f} points per frame")
 
@@ -81,7 +82,8 @@ def main(argv=None):
     write_c3d(raw_path, [f"*{m}" for m in range(cloud.shape[1])], cloud, take.rate)
     from_file = romo.label(raw_path)
     # The file holds millimetres: the points come back within float32 rounding, the labels unchanged.
-    print(f"labels from the C3D file: {np.mean(from_file.point_labels == labeled.point_labels):.1%} the array's, markers within "
+    same = np.mean(from_file.point_labels == labeled.point_labels)
+    print(f"labels from the C3D file: {same:.1%} the array's, markers within "
           f"{np.nanmax(np.abs(from_file.markers - labeled.markers)) * 1000:.4f} mm")
 
     # 6. The labeled markers as C3D (millimetres) and TRC; ezc3d reads them back as (4, N, T).
