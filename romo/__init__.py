@@ -27,8 +27,7 @@ def label(raw_take, model=None, config=None):
     if isinstance(raw_take, (str, os.PathLike)):
         from romo.io.c3d import read_c3d
 
-        capture = read_c3d(raw_take)
-        raw_take = RawTake(*capture.raw_cloud(), capture.rate)
+        raw_take = read_c3d(raw_take).raw_take()
     if not isinstance(raw_take, RawTake):
         raise ValueError(f"raw_take: expected a romo.takes.RawTake or the path of a C3D file, "
                          f"got {type(raw_take).__name__}")

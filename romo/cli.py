@@ -141,13 +141,15 @@ def _label_outputs(inputs: list[str], output: str, fmt: str | None) -> list[str]
         if os.path.exists(output) and not os.path.isdir(output):
             raise ValueError(f"{output}: several inputs need an output folder, and this is a file")
         paths = [os.path.join(output, os.path.splitext(os.path.basename(i))[0] + "." + (fmt or "c3d")) for i in inputs]
+    sources = {os.path.abspath(i) for i in inputs}
     taken = {}
     for i, o in zip(inputs, paths):
-        if os.path.abspath(o) in {os.path.abspath(x) for x in inputs}:
+        where = os.path.abspath(o)
+        if where in sources:
             raise ValueError(f"{o}: the output must not overwrite an input file")
-        if os.path.abspath(o) in taken:
-            raise ValueError(f"{i} and {taken[os.path.abspath(o)]} would both be written to {o}")
-        taken[os.path.abspath(o)] = i
+        if where in taken:
+            raise ValueError(f"{i} and {taken[where]} would both be written to {o}")
+        taken[where] = i
     return paths
 
 
@@ -159,7 +161,6 @@ def _label(args: argparse.Namespace) -> int:
     from romo.io.trc import write_trc
     from romo.labeling.model import load_model
     from romo.labeling.pipeline import label_take
-    from romo.takes import RawTake
 
     outputs = _label_outputs(args.input, args.output, args.format)
     config = _label_config(args)
@@ -170,8 +171,7 @@ def _label(args: argparse.Namespace) -> int:
     for path, out in zip(args.input, outputs):
         try:
             cap = read_c3d(path)
-            points, offsets = cap.raw_cloud()
-            raw = RawTake(points, offsets, cap.rate)
+            raw = cap.raw_take()
             labeled = label_take(raw, model, config)
             ext = os.path.splitext(out)[1].lower()
             if ext == ".npz":
@@ -187,7 +187,7 @@ def _label(args: argparse.Namespace) -> int:
             failed += 1
             continue
         seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
-        print(f"{out}: {cap.n_frames} frames, {len(points)} points, {100 * seen:.1f}% labeled")
+        print(f"{out}: {cap.n_frames} frames, {len(raw.points)} points, {100 * seen:.1f}% labeled")
     if failed:
         print(f"romo label: {failed} of {len(outputs)} inputs failed", file=sys.stderr)
     return 1 if failed else 0

@@ -117,29 +117,23 @@ def test_romo_label_reads_a_c3d_file_as_its_raw_cloud(tmp_path):
     import numpy as np
 
     import romo
-    from romo.bodies import default_template
-    from romo.demo import procedural_motion
-    from romo.io.c3d import read_c3d, write_c3d
-    from romo.synth.corrupt import CorruptionProfile
-    from romo.synth.takes import make_take
+    from romo.io.c3d import read_c3d
     from romo.takes import RawTake
+    from tests_helpers import unlabeled_c3d
 
-    take = make_take(default_template(), procedural_motion(40), CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0))
-    cloud = np.full((take.n_frames, 90, 3), np.nan, np.float32)
-    for t in range(take.n_frames):
-        pts = take.points[take.offsets[t]:take.offsets[t + 1]]
-        cloud[t, :len(pts)] = pts[::-1]
     path = tmp_path / "raw.c3d"
-    write_c3d(path, [f"*{m}" for m in range(90)], cloud, take.rate)
+    cloud = unlabeled_c3d(path, frames=40)
     before = path.read_bytes()
     from_file = romo.label(path)
     capture = read_c3d(path)
     expected = romo.label(RawTake(*capture.raw_cloud(), capture.rate))
+    np.testing.assert_array_equal(capture.raw_take().points, capture.raw_cloud()[0])
+    assert capture.raw_take().rate == capture.rate
     np.testing.assert_array_equal(from_file.point_labels, expected.point_labels)
     np.testing.assert_array_equal(from_file.markers, expected.markers)
     assert path.read_bytes() == before  # only read
     # The file's cloud is the array's, to float32 rounding of millimetres.
-    np.testing.assert_allclose(capture.raw_cloud()[0], RawTake.from_padded(cloud, take.rate).points, atol=1e-6)
+    np.testing.assert_allclose(capture.raw_cloud()[0], RawTake.from_padded(cloud, capture.rate).points, atol=1e-6)
 
 
 def test_cli_synth_and_info(shared_data, tmp_path, monkeypatch, capsys):

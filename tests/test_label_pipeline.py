@@ -9,7 +9,7 @@ from romo.labeling.hands import HandRig
 from romo.labeling.model import LabelingModel, load_model
 from romo.labeling.pipeline import TOP_K, LabelConfig, label_take, own_votes
 from romo.takes import RawTake
-from tests_helpers import still_take
+from tests_helpers import still_take, unlabeled_c3d
 
 class _Lookup(torch.nn.Module):
     """Finds each input point in a table of known positions (within 0.1 mm) and answers
@@ -434,23 +434,6 @@ def tiny_model_file(tmp_path):
     return path
 
 
-def _unlabeled_c3d(path, frames=20, seed=0):
-    """An unlabeled C3D file ('*0', '*1', ... trajectories) of a synthetic take's raw cloud; its cloud."""
-    from romo.demo import procedural_motion
-    from romo.io.c3d import write_c3d
-    from romo.synth.corrupt import CorruptionProfile
-    from romo.synth.takes import make_take
-
-    take = make_take(default_template(), procedural_motion(frames, seed=seed),
-                     CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0), seed=seed)
-    counts = np.diff(take.offsets)
-    cloud = np.full((take.n_frames, counts.max(), 3), np.nan, np.float32)
-    for t in range(take.n_frames):
-        cloud[t, :counts[t]] = take.points[take.offsets[t]:take.offsets[t + 1]]
-    write_c3d(path, [f"*{m}" for m in range(cloud.shape[1])], cloud, take.rate)
-    return cloud
-
-
 def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, tmp_path, capsys):
     from romo.cli import main
     from romo.io.c3d import read_c3d
@@ -458,8 +441,8 @@ def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, 
 
     (tmp_path / "in").mkdir()
     a, b = tmp_path / "in" / "a.c3d", tmp_path / "in" / "b.c3d"
-    _unlabeled_c3d(a, seed=1)
-    _unlabeled_c3d(b, frames=12, seed=2)
+    unlabeled_c3d(a, seed=1)
+    unlabeled_c3d(b, frames=12, seed=2)
     before = a.read_bytes(), b.read_bytes()
     model = ["--model", str(tiny_model_file)]
     # One input: the output's extension says the format.
@@ -504,11 +487,13 @@ def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, 
     # The npz reader refuses what is not one of its files, and the writer mismatched takes.
     np.savez(tmp_path / "plain.npz", x=np.zeros(3))
     np.save(tmp_path / "array.npy", np.zeros(3))
-    np.savez(tmp_path / "partial.npz", format=np.array("romo-labeled-take-1"), markers=labeled.markers)
+    np.savez(tmp_path / "partial.npz", kind="romo.labeled_take", format_version=1, markers=labeled.markers)
+    np.savez(tmp_path / "future.npz", kind="romo.labeled_take", format_version=2)
     (tmp_path / "text.npz").write_text("not a zip")
     for path, message in ((tmp_path / "plain.npz", "not a labeled take of romo"),
                           (tmp_path / "array.npy", "not a labeled take of romo"),
                           (tmp_path / "partial.npz", "without marker_names, offsets, point_confidence"),
+                          (tmp_path / "future.npz", "labeled take format 2, expected 1"),
                           (tmp_path / "text.npz", "cannot read this .npz file"), (tmp_path / "none.npz", "no such file")):
         with pytest.raises(ValueError, match=message):
             read_labeled_npz(path)

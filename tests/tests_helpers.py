@@ -15,3 +15,18 @@ def still_take(frames=40, profile=STILL_WITH_GHOSTS, seed=0):
     t = default_template()
     motion = Motion(np.tile(np.eye(3, dtype=np.float32), (frames, 52, 1, 1)), np.zeros((frames, 3), np.float32), 120.0)
     return make_take(t, motion, profile, seed=seed, sample_actor=False)
+
+
+def unlabeled_c3d(path, frames=20, seed=0):
+    """An unlabeled C3D file ('*0', '*1', ... trajectories) of a synthetic take's raw cloud; its cloud."""
+    from romo.demo import procedural_motion
+    from romo.io.c3d import write_c3d
+
+    take = make_take(default_template(), procedural_motion(frames, seed=seed),
+                     CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0), seed=seed)
+    counts = np.diff(take.offsets)
+    cloud = np.full((take.n_frames, counts.max(), 3), np.nan, np.float32)
+    for t in range(take.n_frames):
+        cloud[t, :counts[t]] = take.points[take.offsets[t]:take.offsets[t + 1]]
+    write_c3d(path, [f"*{m}" for m in range(cloud.shape[1])], cloud, take.rate)
+    return cloud

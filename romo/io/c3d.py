@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from romo.io.axes import Y_UP_TO_Z_UP
+from romo.takes import RawTake
 
 UNIT_SCALE = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": 0.0254}
 MODEL_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
@@ -71,6 +72,10 @@ class C3dCapture:
         seen = np.isfinite(allp).all(-1)
         offsets = np.r_[0, np.cumsum(seen.sum(1))].astype(np.int64)
         return allp[seen].astype(np.float32), offsets
+
+    def raw_take(self, include_labeled: bool = True) -> RawTake:
+        """raw_cloud as a RawTake (points (P, 3) float32 metres, offsets (T + 1,)) at the capture's rate."""
+        return RawTake(*self.raw_cloud(include_labeled), self.rate)
 
 
 def _ezc3d_read(path):

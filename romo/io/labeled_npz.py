@@ -9,7 +9,7 @@ import numpy as np
 
 from romo.takes import LabeledTake, RawTake
 
-FORMAT = "romo-labeled-take-1"
+KIND, FORMAT_VERSION = "romo.labeled_take", 1  # as SynthTake.save marks its files
 ARRAYS = ("markers", "marker_names", "rate", "points", "offsets", "point_labels", "point_confidence")
 
 
@@ -25,7 +25,7 @@ def write_labeled_npz(path: str | os.PathLike, raw: RawTake, labeled: LabeledTak
     if not path.endswith(".npz"):
         raise ValueError(f"{path}: expected a path ending in .npz")
     tmp = path[:-4] + ".tmp.npz"
-    np.savez_compressed(tmp, format=np.array(FORMAT), markers=labeled.markers,
+    np.savez_compressed(tmp, kind=KIND, format_version=FORMAT_VERSION, markers=labeled.markers,
                         marker_names=np.array(labeled.marker_names), rate=np.float64(labeled.rate),
                         points=raw.points, offsets=raw.offsets, point_labels=labeled.point_labels,
                         point_confidence=labeled.point_confidence)
@@ -45,8 +45,10 @@ def read_labeled_npz(path: str | os.PathLike) -> tuple[RawTake, LabeledTake]:
                 a = {k: f[k] for k in f.files}
     except (zipfile.BadZipFile, OSError, EOFError, ValueError) as e:  # numpy's ValueError: not an npz/npy at all
         raise ValueError(f"{path}: cannot read this .npz file ({e})") from None
-    if "format" not in a or str(a["format"]) != FORMAT:
-        raise ValueError(f"{path}: not a labeled take of romo (expected format {FORMAT!r})")
+    if "kind" not in a or str(a["kind"]) != KIND:
+        raise ValueError(f"{path}: not a labeled take of romo (expected kind {KIND!r})")
+    if int(a.get("format_version", 0)) != FORMAT_VERSION:
+        raise ValueError(f"{path}: labeled take format {a.get('format_version')}, expected {FORMAT_VERSION}")
     missing = sorted(set(ARRAYS) - set(a))
     if missing:
         raise ValueError(f"{path}: a labeled take without {', '.join(missing)}")

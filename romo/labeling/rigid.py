@@ -249,6 +249,12 @@ def _same_frame_pairs(first: np.ndarray, second: np.ndarray, frame: np.ndarray,
     return first[a], second[b]
 
 
+def _doubtful(residual: np.ndarray, seen: np.ndarray, check: RigidCheck) -> np.ndarray:
+    """(P,) bool: the points that fit their label worse than check.swap_above over at least
+    MIN_REJECT_PARTNERS partners seen (residual, seen: _point_residuals)."""
+    return (seen >= MIN_REJECT_PARTNERS) & (residual > check.swap_above)
+
+
 def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> tuple[np.ndarray, np.ndarray]:
     """(a, b) point ids whose labels are to be exchanged. a fits its label worse than
     check.swap_above; b is either another such point of its frame (the two swap labels)
@@ -256,7 +262,7 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
     check.max_distance, and the exchange cuts the summed residual to under
     check.swap_gain of what it was. Best gain first, each point in at most one.
     residual, seen: _point_residuals of the labels."""
-    doubtful = np.nonzero((seen >= MIN_REJECT_PARTNERS) & (residual > check.swap_above))[0]
+    doubtful = np.nonzero(_doubtful(residual, seen, check))[0]
     swap_a, swap_b = _same_frame_pairs(doubtful, doubtful, frame, later_only=True)
     move_a, move_b = _same_frame_pairs(doubtful, np.nonzero(labels < 0)[0], frame)
     a, b = np.r_[swap_a, move_a], np.r_[swap_b, move_b]
@@ -283,21 +289,20 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
     return a[keep], b[keep]
 
 
-def _fills(points, offsets, frame, labels, markers, pairs, check, residual=None, seen=None,
+def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen,
            misfit_labels=None) -> tuple[np.ndarray, np.ndarray]:
     """(point ids, label ids) of the free points that take a missing label (see the module):
     the unlabeled ones and, with check.fill_from_unchecked, those whose label has no
     partner seen in their frame; with check.fill_from_misfits, also the doubtful ones
-    (as in _exchanges: residual (P,) over check.swap_above with seen (P,) at least
-    MIN_REJECT_PARTNERS partners), when the missing label cuts their residual to under
-    check.swap_gain of it and is one of misfit_labels ((N,) bool; None: any)."""
+    (_doubtful of residual, seen (P,)), when the missing label cuts their residual to
+    under check.swap_gain of it and is one of misfit_labels ((N,) bool; None: any)."""
     seen_partners = (pairs.valid[None] & np.isfinite(markers[:, pairs.partners, 0])).sum(2)  # (T, N)
     free = labels < 0
     if check.fill_from_unchecked:
         free |= seen_partners[frame, np.maximum(labels, 0)] == 0
     own = np.full(len(labels), np.inf)
-    if check.fill_from_misfits and residual is not None:
-        misfit = (labels >= 0) & ~free & (seen >= MIN_REJECT_PARTNERS) & (residual > check.swap_above)
+    if check.fill_from_misfits:
+        misfit = (labels >= 0) & ~free & _doubtful(residual, seen, check)
         free |= misfit
         own[misfit] = residual[misfit]
     free = np.nonzero(free)[0]
@@ -314,7 +319,7 @@ def _fills(points, offsets, frame, labels, markers, pairs, check, residual=None,
     cand_slot = start + within  # index into missing_t / missing_l
     cand_label = missing_l[cand_slot]
     if misfit_labels is not None:  # a doubtful point may move to these labels only
-        keep = np.isinf(own[cand_point]) | np.asarray(misfit_labels)[cand_label]
+        keep = np.isinf(own[cand_point]) | misfit_labels[cand_label]
         cand_point, cand_slot, cand_label = cand_point[keep], cand_slot[keep], cand_label[keep]
     if not len(cand_point):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -378,6 +383,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
     for name, given in (("voted_labels", voted_labels), ("misfit_labels", misfit_labels)):
         if given is not None and np.shape(given) != (n_labels,):
             raise ValueError(f"check_labels: {name} must be ({n_labels},) bool, got shape {np.shape(given)}")
+    misfit_labels = None if misfit_labels is None else np.asarray(misfit_labels, bool)
     out = labels.astype(np.int32, copy=True)
     if not len(points) or n_labels < 2:
         return out
@@ -407,7 +413,6 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         drop = (out >= 0) & (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)  # moved ones are free
         markers[frame[drop], out[drop]] = np.nan
         out[drop] = -1
-        residual[drop] = np.nan
         point, label = _fills(points, offsets, frame, out, markers, pairs, check, residual, seen, misfit_labels)
         out[point] = label
     return out
