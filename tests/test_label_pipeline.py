@@ -591,7 +591,8 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     for change in ({"hand_steady_s": 0.0}, {"hand_steady_deg": 10.0}, {"body_steady_s": 0.0},
                    {"body_steady_deg": 10.0}, {"route_threshold": 0.5}, {"batch_frames": 7},
                    {"refine_alignment": True}, {"sinkhorn_iters": 5}, {"hand_drop_sure_other": False},
-                   {"hand_wrist_weight": 0.0}, {"turn_guard": None}, {"hand_refit": None}):
+                   {"hand_wrist_weight": 0.0}, {"turn_guard": None}, {"hand_refit": None},
+                   {"body_align_step_s": 0.1}):
         assert dataclasses.replace(full, **change).network_stages() != full.network_stages()
     take = still_take()
     model = LabelingModel.untrained(staged=True, hand_aligner=True, sizes={"body": (8, 1), "hand": (8, 1), "segmenter": (8, 1)})
@@ -625,7 +626,8 @@ def test_label_config_rejects_bad_values():
                 {"body_steady_s": -1.0}, {"body_steady_deg": -1.0}, {"dustbin_weight": 0.0},
                 {"dustbin_weight": float("nan")}, {"hand_wrist_weight": 1.5}, {"hand_wrist_weight": float("nan")},
                 {"refine_min_confidence": 2.0}, {"workers": 0}, {"workers": 1.5}, {"workers": True},
-                {"turn_guard": 60.0}, {"hand_refit": 0.2}):
+                {"turn_guard": 60.0}, {"hand_refit": 0.2}, {"body_align_step_s": -0.01},
+                {"body_align_step_s": float("nan")}, {"body_align_step_s": float("inf")}):
         with pytest.raises(ValueError, match=f"LabelConfig.{next(iter(bad))}: expected"):
             LabelConfig(**bad)
 
@@ -1326,3 +1328,69 @@ def test_the_refit_labels_again_only_the_hands_whose_frame_moved(monkeypatch, pa
     # Only the hands that moved: all of them in the first refit (fitted frames replace the
     # hand aligner's), then the 6 turned right hands per batch.
     assert skipped == ([48, 48] + [6] * (passes - 1)) * 2
+
+
+def _strided_frames_naive(seen, step):
+    """Block by block: the seen frame nearest the block's middle (the earlier on a tie), else its middle's nearest."""
+    picks, block = [], np.zeros(len(seen), np.int64)
+    for b, start in enumerate(range(0, len(seen), step)):
+        frames = list(range(start, min(start + step, len(seen))))
+        middle = frames[(len(frames) - 1) // 2]
+        block[frames] = b
+        candidates = [f for f in frames if seen[f]] or frames
+        picks.append(min(candidates, key=lambda f: (abs(f - middle), f)))
+    return np.array(picks), block
+
+
+@pytest.mark.parametrize("step", [1, 2, 3, 4, 7])
+def test_strided_frames_pick_a_seen_frame_near_each_blocks_middle(rng, step):
+    from romo.labeling.pipeline import _strided_frames
+
+    for B in (1, 5, 16, 37):
+        for share_seen in (0.0, 0.3, 1.0):
+            seen = rng.random(B) < share_seen
+            picks, block = _strided_frames(seen, step)
+            want_picks, want_block = _strided_frames_naive(seen, step)
+            np.testing.assert_array_equal(picks, want_picks)
+            np.testing.assert_array_equal(block, want_block)
+            assert (block[picks] == np.arange(len(picks))).all()  # each block's pick lies in it
+
+
+def test_a_strided_body_aligner_runs_on_the_picked_frames_and_shares_their_rotations():
+    from romo.labeling.pipeline import _aligner_rotations, _frames_of, _strided_frames
+    from romo.nets.align import rotation
+
+    take = still_take(frames=30)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    pts, mask = _frames_of(raw, np.arange(raw.n_frames))
+    mask[[4, 5, 6]] = False  # frames without points: their block picks another
+    pts[[4, 5, 6]] = 0.0
+    model = load_model()
+    seen_inputs = []
+    inner = model.aligner
+
+    class Recording(torch.nn.Module):
+        def forward(self, points, m):
+            seen_inputs.append(points.shape[0])
+            return inner(points, m)
+
+    model.aligner = Recording()
+    try:
+        every = _aligner_rotations(model, pts, mask, LabelConfig(body_steady_s=0.0), take.rate)
+        step_s = 4 / take.rate  # blocks of 4 frames
+        strided = _aligner_rotations(model, pts, mask, LabelConfig(body_steady_s=0.0, body_align_step_s=step_s), take.rate)
+        # Steps under a frame and a half: every frame, as without.
+        short = _aligner_rotations(model, pts, mask, LabelConfig(body_steady_s=0.0, body_align_step_s=0.4 / take.rate),
+                                   take.rate)
+    finally:
+        model.aligner = inner
+    assert seen_inputs == [30, 8, 30]
+    picks, block = _strided_frames(mask.any(1), 4)
+    assert not np.isin(picks, [4, 5, 6]).any()
+    # Each frame has its block's pick's rotation, that of the aligner on that frame alone (float32 tolerance).
+    with torch.no_grad():
+        alone = np.stack([rotation(inner(torch.from_numpy(pts[[p]]), torch.from_numpy(mask[[p]])))[0].numpy()
+                          for p in picks])
+    np.testing.assert_allclose(strided, alone[block], atol=2e-5)
+    np.testing.assert_allclose(strided[picks], every[picks], atol=2e-5)
+    np.testing.assert_array_equal(short, every)

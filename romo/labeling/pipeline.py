@@ -78,6 +78,17 @@ class LabelConfig:
         degrees from the medoid of the hand's rotations within hand_steady_s seconds on
         either side is replaced by that medoid (hands.steady_rotations; 0 s: off).
     body_steady_s, body_steady_deg: the same for the body aligner's rotations.
+    body_align_step_s: the body aligner runs on one frame in every
+        max(1, round(body_align_step_s x rate)) (the one with points nearest the middle
+        of each such block of a batch), and the block's other frames take its rotation
+        (_strided_frames); 0: on every frame (the default). A speed option: the aligner
+        is about a fifth of the labeling stage's work (one thread). At 1/60 s (every other
+        frame at 120 Hz) the bench ran 584 and 523 frames/s against 547 and 407 without;
+        at 1/30 s 576 and 598. Training-split body / hand F1 (the four 16-take sets,
+        grasps and procedural fingers, seeds 424,242 + i and 616,161 + i): without
+        99.38 / 97.48, 99.42 / 96.58, 99.66 / 96.76, 99.44 / 94.78; at 1/60 s
+        99.37 / 97.55, 99.41 / 96.61, 99.68 / 96.95, 99.40 / 94.57; at 1/30 s
+        99.36 / 97.28, 99.44 / 96.54, 99.54 / 96.83, 99.43 / 94.53.
     hand_drop_sure_other: a hand net (with a hand aligner) does not see the points its
         hand aligner leaves out (_sure_other, SURE_OTHER): those the body net surely
         labels as another body marker, and the other hand's. On 6 training-split takes
@@ -125,6 +136,7 @@ class LabelConfig:
     hand_steady_deg: float = 40.0
     body_steady_s: float = 0.25
     body_steady_deg: float = 45.0
+    body_align_step_s: float = 0.0
     hand_drop_sure_other: bool = True
     hand_wrist_weight: float = 0.8
     refine_alignment: bool = False
@@ -152,6 +164,7 @@ class LabelConfig:
             "hand_steady_deg": (self.hand_steady_deg, "in [0, 180] degrees", 0 <= self.hand_steady_deg <= 180),
             "body_steady_s": (self.body_steady_s, ">= 0 seconds", 0 <= self.body_steady_s < np.inf),
             "body_steady_deg": (self.body_steady_deg, "in [0, 180] degrees", 0 <= self.body_steady_deg <= 180),
+            "body_align_step_s": (self.body_align_step_s, ">= 0 seconds", 0 <= self.body_align_step_s < np.inf),
             "dustbin_weight": (self.dustbin_weight, "> 0", 0 < self.dustbin_weight < np.inf),
             "hand_wrist_weight": (self.hand_wrist_weight, "in [0, 1]", 0 <= self.hand_wrist_weight <= 1),
         }
@@ -312,17 +325,37 @@ def _sure_other(rows: np.ndarray, idx: np.ndarray, weight: np.ndarray, wrist: np
     return _padded_from_body(weight * rows[:, :-1][:, other].max(1) >= SURE_OTHER, idx, slot, mask)
 
 
+def _strided_frames(seen: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """For consecutive frames (B,) (seen: which have points) cut into blocks of `step`
+    frames (the last may be shorter): the frame picked in each block (n_blocks,), the
+    seen one nearest the block's middle (the earlier on a tie; any frame where none is
+    seen), and each frame's block (B,)."""
+    B = len(seen)
+    block = np.arange(B) // step
+    start = block * step
+    middle = start + (np.minimum(step, B - start) - 1) // 2
+    cost = np.abs(np.arange(B) - middle) + step * ~np.asarray(seen, bool)  # an unseen frame loses to any seen one
+    order = np.lexsort((np.arange(B), cost, block))
+    first = np.r_[True, block[order][1:] != block[order][:-1]]
+    return order[first], block
+
+
 def _aligner_rotations(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float) -> np.ndarray:
     """(B, 3, 3) the aligner's root rotations of centred frames (B, n, 3), projected onto
     SO(3), with their gross errors replaced from the neighbouring frames of the batch
-    (steady_rotations, config.body_steady_s at `rate` Hz)."""
+    (steady_rotations, config.body_steady_s at `rate` Hz). With config.body_align_step_s
+    the aligner runs on one frame per block of frames (_strided_frames) and the block's
+    frames share its rotation; the steady window is then counted in blocks."""
     import torch
 
     from romo.nets.align import rotation
 
+    step = max(1, int(round(config.body_align_step_s * rate)))
+    picks, block = _strided_frames(mask.any(1), step) if step > 1 else (slice(None), None)
     with torch.no_grad():
-        R = rotation(model.aligner(torch.from_numpy(pts), torch.from_numpy(mask))).numpy()
-    return steady_rotations(R, mask.any(1), int(round(config.body_steady_s * rate)), config.body_steady_deg)
+        R = rotation(model.aligner(torch.from_numpy(pts[picks]), torch.from_numpy(mask[picks]))).numpy()
+    R = steady_rotations(R, mask[picks].any(1), int(round(config.body_steady_s * rate / step)), config.body_steady_deg)
+    return R if block is None else R[block]
 
 
 def _turned(pts: np.ndarray, mask: np.ndarray, R: np.ndarray) -> np.ndarray:
