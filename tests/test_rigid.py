@@ -1,5 +1,6 @@
 """The rigid check (romo.labeling.rigid) against frame-by-frame references, plus its
 behaviour on a rigid synthetic take: ghosts and swaps rejected, missed markers filled."""
+import dataclasses
 import warnings
 
 import numpy as np
@@ -171,15 +172,16 @@ def test_votes_let_the_check_mend_a_long_swap_of_two_crossing_markers(rng):
                                   check_labels(points, offsets, pred, 8))
 
 
-def check_labels_naive(points, offsets, labels, n_labels, check, misfit_labels=None):
+def check_labels_naive(points, offsets, labels, n_labels, check, misfit_labels=None, relabel_from=None):
     """Point by point, then frame by frame and label by label (the module's rules), pass by
-    pass. misfit_labels: (N,) bool, the labels a doubtful point may be moved to (None: any)."""
+    pass. misfit_labels: (N,) bool, the labels a doubtful point (or, with relabel_from
+    (N,) bool, a point holding one of those labels) may be moved to (None: any)."""
     for _ in range(check.passes):
-        labels = _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels)
+        labels = _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels, relabel_from)
     return labels
 
 
-def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None):
+def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None, relabel_from=None):
     markers = labeled_markers(points, offsets, labels, n_labels)
     pairs = rigid_pairs(markers, check)
     out = labels.copy()
@@ -234,16 +236,23 @@ def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None
     fills = {}
     for t in range(T):
         # Free: unlabeled, or (fill_from_unchecked) labeled with no partner seen to check it,
-        # or (fill_from_misfits) doubtful, with its own residual to beat.
-        own = {}
+        # or (fill_from_misfits) doubtful, with its own residual to beat, or (relabel_within)
+        # holding a label of relabel_from and not doubtful, on a strict fit.
+        own, relabel = {}, set()
         for p in range(offsets[t], offsets[t + 1]):
             if out[p] < 0 or (check.fill_from_unchecked and residual(points[p], t, out[p], markers)[1] == 0):
                 own[p] = np.inf
             elif check.fill_from_misfits and p in doubtful:
                 own[p] = doubtful[p]
+            elif check.relabel_within > 0 and relabel_from is not None and relabel_from[out[p]] and p not in doubtful:
+                own[p] = np.inf
+                relabel.add(p)
         claims = []
         for i in range(n_labels):
-            free = [p for p in own if np.isinf(own[p]) or misfit_labels is None or misfit_labels[i]]
+            n_seen = residual(points[offsets[t]], t, i, markers)[1] if offsets[t + 1] > offsets[t] else 0
+            moving = lambda p: np.isfinite(own[p]) or p in relabel  # noqa: E731
+            free = [p for p in own if (not moving(p) or misfit_labels is None or misfit_labels[i])
+                    and (p not in relabel or n_seen >= check.relabel_partners)]
             if np.isfinite(markers[t, i, 0]) or not free:
                 continue
             scored = [(residual(points[p], t, i, markers), p) for p in free]
@@ -251,7 +260,9 @@ def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None
                 continue
             scores = sorted((s[0], p) for s, p in scored)
             best, second = scores[0][0], scores[1][0] if len(scores) > 1 else np.inf
-            if best < check.accept and second >= check.margin * best and best < check.swap_gain * own[scores[0][1]]:
+            strict = scores[0][1] not in relabel or best < check.relabel_within
+            if (best < check.accept and second >= check.margin * best and best < check.swap_gain * own[scores[0][1]]
+                    and strict):
                 claims.append((scores[0][1], best, i))
         for p, s, i in sorted(claims, key=lambda c: (c[0], c[1])):
             fills.setdefault(p, i)
@@ -289,18 +300,26 @@ def test_check_labels_matches_the_naive_loops(rng):
             pred[idx[truth[idx] == 3]] = -1
             pred[real[0]] = 3
             given_3.append(real[0])
-    some = np.arange(16) % 3 != 0  # the labels a doubtful point may move to, in the last case
-    for check, targets in ((RigidCheck(min_frames=20), None), (RigidCheck(min_frames=20, fill_from_unchecked=False), None),
+    some = np.arange(16) % 3 != 0  # the labels a doubtful point may move to, in the last cases
+    loose_relabel = RigidCheck(min_frames=20, relabel_within=0.05, relabel_partners=2, accept=0.05, margin=1.0)
+    for check, targets, *relabel_from in (
+                           (RigidCheck(min_frames=20), None), (RigidCheck(min_frames=20, fill_from_unchecked=False), None),
                            (RigidCheck(partners=3, reject=0.01, accept=0.004, min_frames=20, passes=1), None),
                            (RigidCheck(margin=1.0, accept=0.05, min_frames=20, sample_frames=40, passes=2,
                                        swap_above=np.inf), None),
                            (RigidCheck(min_frames=20, swap_above=0.0, swap_gain=0.9, passes=1), None),
                            (RigidCheck(min_frames=20, fill_partners=3, fill_from_misfits=False), None),
                            (RigidCheck(min_frames=20, fill_partners=1, swap_above=0.001), some),
-                           (RigidCheck(min_frames=20, swap_above=0.001, accept=0.05, margin=1.0), None)):
-        got = check_labels(points, offsets, pred, 16, check, misfit_labels=targets)
-        want = check_labels_naive(points, offsets, pred, 16, check, targets)
+                           (RigidCheck(min_frames=20, swap_above=0.001, accept=0.05, margin=1.0), None),
+                           (loose_relabel, some, ~some), (loose_relabel, None, some),
+                           (RigidCheck(min_frames=20, relabel_partners=2), some, np.ones(16, bool))):
+        relabel_from = relabel_from[0] if relabel_from else None
+        got = check_labels(points, offsets, pred, 16, check, misfit_labels=targets, relabel_from=relabel_from)
+        want = check_labels_naive(points, offsets, pred, 16, check, targets, relabel_from)
         np.testing.assert_array_equal(got, want)
+        if check is loose_relabel:  # the loose relabelling moves labeled points that the rule without it leaves
+            off = dataclasses.replace(check, relabel_within=0.0)
+            assert (got != check_labels(points, offsets, pred, 16, off, misfit_labels=targets)).any()
         assert _one_point_per_label_and_frame(got, offsets)
         # The rules are exercised: some labels dropped, some filled, some exchanged, and
         # (fill_from_unchecked) some points taken from the unchecked label 3.
@@ -359,6 +378,39 @@ def test_a_missing_label_takes_its_marker_back_from_a_label_that_misfits_it(rng)
     np.testing.assert_array_equal(check_labels(points, offsets, pred, 16, misfit_labels=others), pred)
     np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 16, RigidCheck()), truth)
     np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 16, RigidCheck(), others), pred)
+
+
+def test_a_missing_body_label_takes_its_marker_from_a_finger_label_that_fits_it(rng):
+    # Label 19 (a "finger" of segment 3) is never seen: its marker is hidden throughout.
+    # Marker 8 (segment 1) carries label 19 in 7 frames out of 10, so 19's pairs are
+    # learned from marker 8 and fit it (the hand-back marker holding a hidden thumb
+    # marker's label); label 8 is then missing, and its own pairs, learned from the
+    # other frames, place its marker on that point within the jitter.
+    points, offsets, truth = _cloud(_rigid_take(rng, T=120, per_segment=6), rng, drop=0.0)
+    keep = truth != 19
+    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
+    points, truth = points[keep], truth[keep]
+    frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    planted = np.nonzero((truth == 8) & (frame % 10 < 7))[0]
+    pred = truth.copy()
+    pred[planted] = 19
+    body, fingers = np.arange(24) < 18, np.arange(24) >= 18
+    out = check_labels(points, offsets, pred, 24, misfit_labels=body, relabel_from=fingers)
+    np.testing.assert_array_equal(out, truth)
+    np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 24, RigidCheck(), body, fingers), truth)
+    # Without the rule, with too few of label 8's partners (5 in all) to go by, where label
+    # 8 is no target or label 19 may not yield, or asked for a fit closer than the
+    # jitter (1 mm) allows: it stays.
+    for check, targets, yielding in ((RigidCheck(relabel_within=0.0), body, fingers),
+                                     (RigidCheck(relabel_partners=6), body, fingers),
+                                     (RigidCheck(), body & (np.arange(24) != 8), fingers),
+                                     (RigidCheck(), body, fingers & (np.arange(24) != 19)),
+                                     (RigidCheck(relabel_within=1e-6), body, fingers)):
+        np.testing.assert_array_equal(check_labels(points, offsets, pred, 24, check, misfit_labels=targets,
+                                                   relabel_from=yielding), pred)
+        np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 24, check, targets, yielding), pred)
+    # Nor without relabel_from (check_labels' default).
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 24, misfit_labels=body), pred)
 
 
 def test_check_labels_mends_ghosts_misses_and_swaps(rng):
@@ -456,12 +508,16 @@ def test_check_labels_rejects_bad_input(rng):
         check_labels(pts, off, lab, 2, votes=lab, voted_labels=np.ones(3, bool))
     with pytest.raises(ValueError, match=r"misfit_labels must be \(2,\) bool"):
         check_labels(pts, off, lab, 2, misfit_labels=np.ones(3, bool))
+    with pytest.raises(ValueError, match=r"relabel_from must be \(2,\) bool"):
+        check_labels(pts, off, lab, 2, relabel_from=np.ones(1, bool))
     for bad in (dict(partners=0), dict(max_spread=0.0), dict(max_distance=-1.0), dict(reject=0.0), dict(accept=-0.1),
                 dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
                 dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5),
                 dict(max_outside=-0.1), dict(max_outside=1.5), dict(max_outside_unvoted=-0.1),
                 dict(max_outside_unvoted=1.5), dict(use_votes=1), dict(fill_from_unchecked=None),
-                dict(fill_partners=0), dict(fill_partners=1.5), dict(fill_from_misfits=None)):
+                dict(fill_partners=0), dict(fill_partners=1.5), dict(fill_from_misfits=None),
+                dict(relabel_within=-0.001), dict(relabel_within=float("nan")), dict(relabel_partners=0),
+                dict(relabel_partners=2.0)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 

@@ -48,6 +48,8 @@ ABLATIONS = {
         _FULL, rigid=dataclasses.replace(_FULL.rigid, fill_from_unchecked=False)),
     "rigid check fills as before (3 partners, no misfits)": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, fill_partners=3, fill_from_misfits=False)),
+    "rigid check: no finger-labeled point to a body label": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_within=0.0)),
     "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(

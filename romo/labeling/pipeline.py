@@ -1016,7 +1016,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             if config.rigid.use_votes and parts is not None:
                 votes = own_votes(top_labels, top_conf, dustbin, config.dustbin_weight)
                 voted_labels = body_labels
-            labels = check_labels(raw.points, off, labels, N, config.rigid, votes, voted_labels, body_labels)
+            finger_labels = None if parts is None else np.asarray(parts) > 0
+            labels = check_labels(raw.points, off, labels, N, config.rigid, votes, voted_labels, body_labels,
+                                  finger_labels)
     markers = labeled_markers(raw.points, off, labels, N)
     real = labels >= 0
     own = top_labels == labels[:, None]

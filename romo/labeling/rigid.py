@@ -26,8 +26,10 @@ them), and each labeled point can be tested against them in its own frame:
    to at most one label (the one it fits best); free are the unlabeled points and, with
    `fill_from_unchecked`, those whose label no partner seen in their frame can check
    (a thumb's label on a hand-back marker while that marker's own label is missing),
-   and with `fill_from_misfits` the doubtful ones of step 2, when the missing label
-   halves their residual (`swap_gain`);
+   with `fill_from_misfits` the doubtful ones of step 2, when the missing label
+   halves their residual (`swap_gain`), and with `relabel_within` those holding one of
+   the labels check_labels is told may yield (the fingers', in label_batches), when
+   they fit the missing label within that and over `relabel_partners` partners seen;
 5. again, `passes` rounds in all, each with pairs learned from the labels the round
    before left.
 
@@ -86,6 +88,15 @@ class RigidCheck:
         A thumb's label on a hand-back marker whose own label is missing, where the
         thumb's label has a partner to check it, can move this way when it misfits.
         False: as before the nineteenth release.
+    relabel_within, relabel_partners: metres and a count: the fill may also take a point
+        that holds one of check_labels' relabel_from labels (label_batches: the fingers'),
+        fits it and is not doubtful, for a missing label of misfit_labels (the body's)
+        whose residual there is under relabel_within, over at least relabel_partners of
+        that label's partners seen; its own label then goes missing in that frame (0: never,
+        as before the twentieth release). A hand-back marker labeled as a thumb marker
+        that is hidden fits the thumb's pairs when those pairs were learned from its
+        wrong labels; a strict fit against the hand-back label's own partners is
+        stronger evidence.
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
@@ -108,6 +119,8 @@ class RigidCheck:
     fill_from_unchecked: bool = True
     fill_partners: int = 2
     fill_from_misfits: bool = True
+    relabel_within: float = 0.004
+    relabel_partners: int = 4
     passes: int = 3
 
     def __post_init__(self):
@@ -134,6 +147,9 @@ class RigidCheck:
                               isinstance(self.fill_partners, (int, np.integer)) and self.fill_partners >= 1),
             "fill_from_misfits": (self.fill_from_misfits, "True or False",
                                   isinstance(self.fill_from_misfits, (bool, np.bool_))),
+            "relabel_within": (self.relabel_within, ">= 0 metres", 0 <= self.relabel_within < np.inf),
+            "relabel_partners": (self.relabel_partners, "an int >= 1",
+                                 isinstance(self.relabel_partners, (int, np.integer)) and self.relabel_partners >= 1),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -290,12 +306,15 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
 
 
 def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen,
-           misfit_labels=None) -> tuple[np.ndarray, np.ndarray]:
+           misfit_labels=None, relabel_from=None) -> tuple[np.ndarray, np.ndarray]:
     """(point ids, label ids) of the free points that take a missing label (see the module):
     the unlabeled ones and, with check.fill_from_unchecked, those whose label has no
     partner seen in their frame; with check.fill_from_misfits, also the doubtful ones
     (_doubtful of residual, seen (P,)), when the missing label cuts their residual to
-    under check.swap_gain of it and is one of misfit_labels ((N,) bool; None: any)."""
+    under check.swap_gain of it and is one of misfit_labels ((N,) bool; None: any); with
+    check.relabel_within, also the others holding a label of relabel_from ((N,) bool),
+    for a missing label of misfit_labels with check.relabel_partners partners seen that
+    they fit within check.relabel_within."""
     seen_partners = (pairs.valid[None] & np.isfinite(markers[:, pairs.partners, 0])).sum(2)  # (T, N)
     free = labels < 0
     if check.fill_from_unchecked:
@@ -305,6 +324,10 @@ def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen
         misfit = (labels >= 0) & ~free & _doubtful(residual, seen, check)
         free |= misfit
         own[misfit] = residual[misfit]
+    relabel = np.zeros(len(labels), bool)
+    if check.relabel_within > 0 and relabel_from is not None:
+        relabel = (labels >= 0) & ~free & ~_doubtful(residual, seen, check) & relabel_from[np.maximum(labels, 0)]
+        free |= relabel
     free = np.nonzero(free)[0]
     missing_t, missing_l = np.nonzero(np.isnan(markers[..., 0]) & (seen_partners >= check.fill_partners))
     if not len(free) or not len(missing_t):
@@ -318,9 +341,10 @@ def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen
     within = np.arange(len(cand_point)) - np.repeat(np.cumsum(per_point) - per_point, per_point)
     cand_slot = start + within  # index into missing_t / missing_l
     cand_label = missing_l[cand_slot]
-    if misfit_labels is not None:  # a doubtful point may move to these labels only
-        keep = np.isinf(own[cand_point]) | misfit_labels[cand_label]
-        cand_point, cand_slot, cand_label = cand_point[keep], cand_slot[keep], cand_label[keep]
+    moving = np.isfinite(own[cand_point]) | relabel[cand_point]  # labeled points that would change label
+    keep = np.ones(len(cand_point), bool) if misfit_labels is None else ~moving | misfit_labels[cand_label]
+    keep &= ~relabel[cand_point] | (seen_partners[missing_t[cand_slot], cand_label] >= check.relabel_partners)
+    cand_point, cand_slot, cand_label = cand_point[keep], cand_slot[keep], cand_label[keep]
     if not len(cand_point):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     score = _median_residuals(points[cand_point], frame[cand_point], cand_label, markers, pairs)[0].astype(np.float64)
@@ -333,6 +357,7 @@ def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen
     second = np.where(has_second, score_sorted[np.minimum(best + 1, len(order) - 1)], np.inf)
     ok = (score_sorted[best] < check.accept) & (second >= check.margin * score_sorted[best])
     ok &= score_sorted[best] < check.swap_gain * own[cand_point[order[best]]]  # inf for the free ones
+    ok &= ~relabel[cand_point[order[best]]] | (score_sorted[best] < check.relabel_within)
     chosen = order[best[ok]]
     if not len(chosen):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -345,7 +370,8 @@ def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen
 
 def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_labels: int,
                  check: RigidCheck = RigidCheck(), votes: np.ndarray | None = None,
-                 voted_labels: np.ndarray | None = None, misfit_labels: np.ndarray | None = None) -> np.ndarray:
+                 voted_labels: np.ndarray | None = None, misfit_labels: np.ndarray | None = None,
+                 relabel_from: np.ndarray | None = None) -> np.ndarray:
     """The labels (P,) int32 after the rigid check (module docstring): doubtful labels
     exchanged, rejected points -1, free points that fit a missing label given it; still
     at most one point per label and frame. points (P, 3) metres,
@@ -366,7 +392,11 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
     misfit_labels (N,) bool: with check.fill_from_misfits, the only labels a doubtful
     point may be moved to (None: any); label_batches gives the body's, since finger
     pairs bend (moved between finger labels, such points made about as many errors as
-    they mended on training-split takes)."""
+    they mended on training-split takes).
+
+    relabel_from (N,) bool: with check.relabel_within, the labels whose points the fill
+    may take for a missing label of misfit_labels on a strict fit (None: none; with
+    misfit_labels None the targets are any labels); label_batches gives the fingers'."""
     points = np.asarray(points, np.float32)
     labels = np.asarray(labels)
     offsets = np.asarray(offsets, np.int64)
@@ -380,10 +410,11 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         votes = np.asarray(votes)
         if votes.shape != labels.shape or votes.dtype.kind not in "iu":
             raise ValueError(f"check_labels: votes must be ({len(labels)},) integers, got shape {votes.shape} {votes.dtype}")
-    for name, given in (("voted_labels", voted_labels), ("misfit_labels", misfit_labels)):
+    for name, given in (("voted_labels", voted_labels), ("misfit_labels", misfit_labels), ("relabel_from", relabel_from)):
         if given is not None and np.shape(given) != (n_labels,):
             raise ValueError(f"check_labels: {name} must be ({n_labels},) bool, got shape {np.shape(given)}")
     misfit_labels = None if misfit_labels is None else np.asarray(misfit_labels, bool)
+    relabel_from = None if relabel_from is None else np.asarray(relabel_from, bool)
     out = labels.astype(np.int32, copy=True)
     if not len(points) or n_labels < 2:
         return out
@@ -413,6 +444,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         drop = (out >= 0) & (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)  # moved ones are free
         markers[frame[drop], out[drop]] = np.nan
         out[drop] = -1
-        point, label = _fills(points, offsets, frame, out, markers, pairs, check, residual, seen, misfit_labels)
+        point, label = _fills(points, offsets, frame, out, markers, pairs, check, residual, seen, misfit_labels,
+                              relabel_from)
         out[point] = label
     return out
