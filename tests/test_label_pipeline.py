@@ -1394,3 +1394,23 @@ def test_a_strided_body_aligner_runs_on_the_picked_frames_and_shares_their_rotat
     np.testing.assert_allclose(strided, alone[block], atol=2e-5)
     np.testing.assert_allclose(strided[picks], every[picks], atol=2e-5)
     np.testing.assert_array_equal(short, every)
+
+
+def test_mirror_labels_pair_left_and_right_names():
+    from romo.labeling.pipeline import mirror_labels
+
+    names = ("LMT1", "RMT1", "C7", "LFHD", "RFHD", "LTHM3", "RTHM3", "LONLY", "R")
+    mirror, side = mirror_labels(names)
+    np.testing.assert_array_equal(mirror, [1, 0, -1, 4, 3, 6, 5, -1, -1])
+    np.testing.assert_array_equal(side, [1, -1, 0, 1, -1, 1, -1, 0, 0])
+    body = np.array([True, True, True, True, True, False, False, True, True])
+    mirror, side = mirror_labels(names, body)
+    np.testing.assert_array_equal(mirror, [1, 0, -1, 4, 3, -1, -1, -1, -1])
+    # The default suit: every sided body label has its mirror, no finger label one.
+    lay = default_template().layout
+    mirror, side = mirror_labels(lay.names, lay.parts == 0)
+    paired = mirror >= 0
+    assert paired.sum() == 46 and (mirror[mirror[paired]] == np.nonzero(paired)[0]).all()
+    assert not paired[lay.parts > 0].any()
+    assert [lay.names[i] for i in np.nonzero(~paired & (lay.parts == 0))[0]] == ["ARIEL", "C7", "T10", "CLAV", "STRN",
+                                                                                  "MFWT", "MBWT"]

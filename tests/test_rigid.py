@@ -8,7 +8,7 @@ import pytest
 
 from reference import shuffled_frames
 
-from romo.labeling.rigid import RigidCheck, check_labels, labeled_markers, nan_median, rigid_pairs
+from romo.labeling.rigid import RigidCheck, RigidPairs, check_labels, labeled_markers, nan_median, rigid_pairs, swapped_sides
 
 
 def _nanmedian(a, axis):
@@ -172,11 +172,35 @@ def test_votes_let_the_check_mend_a_long_swap_of_two_crossing_markers(rng):
                                   check_labels(points, offsets, pred, 8))
 
 
-def check_labels_naive(points, offsets, labels, n_labels, check, misfit_labels=None, relabel_from=None):
+def swapped_sides_naive(pairs, mirror, side):
+    """Label by label, partner by partner (swapped_sides' rule)."""
+    N = len(mirror)
+
+    def wrong(i):
+        partners = [p for p, ok in zip(pairs.partners[i], pairs.valid[i]) if ok]
+        other = same = 0
+        for p in partners:
+            if side[i] == 0 or mirror[p] == i or (mirror[p] >= 0 and mirror[p] in partners):
+                continue
+            other += side[p] == -side[i]
+            same += side[p] == side[i]
+        return other >= 2 and other > same
+
+    return np.array([mirror[i] >= 0 and wrong(i) and wrong(mirror[i]) for i in range(N)])
+
+
+def check_labels_naive(points, offsets, labels, n_labels, check, misfit_labels=None, relabel_from=None,
+                       mirror=None, side=None):
     """Point by point, then frame by frame and label by label (the module's rules), pass by
     pass. misfit_labels: (N,) bool, the labels a doubtful point (or, with relabel_from
-    (N,) bool, a point holding one of those labels) may be moved to (None: any)."""
+    (N,) bool, a point holding one of those labels) may be moved to (None: any); mirror,
+    side (N,) int: the labels' mirrors and sides for the side check."""
     for _ in range(check.passes):
+        if check.side_check and mirror is not None:
+            pairs = rigid_pairs(labeled_markers(points, offsets, labels, n_labels), check)
+            if pairs.valid.any():
+                swap = swapped_sides_naive(pairs, mirror, side)
+                labels = np.array([mirror[l] if l >= 0 and swap[l] else l for l in labels], labels.dtype)
         labels = _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels, relabel_from)
     return labels
 
@@ -413,6 +437,58 @@ def test_a_missing_body_label_takes_its_marker_from_a_finger_label_that_fits_it(
     np.testing.assert_array_equal(check_labels(points, offsets, pred, 24, misfit_labels=body), pred)
 
 
+def _sides(N=24):
+    """Labels 0-5 the left foot's, 6-11 their mirrors on the right foot; on segment 2 a band
+    across the middle (12 <-> 13 and 14 <-> 15 mirrored, 16 and 17 on the midline);
+    segment 3 unsided."""
+    mirror, side = np.full(N, -1), np.zeros(N, np.int64)
+    for a, b in [(i, i + 6) for i in range(6)] + [(12, 13), (14, 15)]:
+        mirror[a], mirror[b], side[a], side[b] = b, a, 1, -1
+    return mirror, side
+
+
+def test_swapped_sides_match_the_naive_loops(rng):
+    mirror, side = _sides()
+    for _ in range(200):
+        partners = np.stack([rng.permutation(np.r_[:i, i + 1:24])[:8] for i in range(24)])
+        pairs = RigidPairs(partners, np.zeros((24, 8), np.float32), rng.random((24, 8)) < 0.7)
+        np.testing.assert_array_equal(swapped_sides(pairs, mirror, side), swapped_sides_naive(pairs, mirror, side))
+    # The foot case by hand: 2's partners are the right foot's, 8's the left foot's.
+    partners = np.stack([np.r_[:i, i + 1:24][:8] for i in range(24)])
+    valid = np.zeros((24, 8), bool)
+    partners[2, :5], partners[8, :5] = [6, 7, 9, 10, 11], [0, 1, 3, 4, 5]
+    valid[[2, 8], :5] = True
+    swap = swapped_sides(RigidPairs(partners, np.zeros((24, 8), np.float32), valid), mirror, side)
+    assert set(np.nonzero(swap)[0]) == {2, 8}
+    valid[8] = False  # one of the two alone is not enough
+    assert not swapped_sides(RigidPairs(partners, np.zeros((24, 8), np.float32), valid), mirror, side).any()
+
+
+def test_a_left_right_pair_swapped_for_the_whole_take_is_exchanged_back(rng):
+    # Segments 0 and 1 are the two feet (labels 0-5 and their mirrors 6-11), segment 2 a
+    # band across the middle with mirrored labels beside each other. Labels 2 and 8 are
+    # swapped in every frame: their pairs, learned from those labels, fit the swap, so
+    # only the sides of their partners tell.
+    mirror, side = _sides()
+    points, offsets, truth = _cloud(_rigid_take(rng, T=120, per_segment=6), rng, drop=0.0)
+    pred = np.where(truth == 2, 8, np.where(truth == 8, 2, truth)).astype(np.int32)
+    without = check_labels(points, offsets, pred, 24)
+    assert (without[truth == 2] == 8).all() and (without[truth == 8] == 2).all()
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 24, mirror=mirror, side=side), truth)
+    np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 24, RigidCheck(), mirror=mirror, side=side),
+                                  truth)
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 24, RigidCheck(side_check=False), mirror=mirror,
+                                               side=side), without)
+    # The right labels stay: the band's mirrored labels do not count against each other.
+    np.testing.assert_array_equal(check_labels(points, offsets, truth, 24, mirror=mirror, side=side),
+                                  check_labels(points, offsets, truth, 24))
+    # Label 2's marker hidden throughout: label 2 has no points, so no evidence; 8 stays.
+    keep = truth != 2
+    off = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
+    np.testing.assert_array_equal(check_labels(points[keep], off, pred[keep], 24, mirror=mirror, side=side),
+                                  check_labels(points[keep], off, pred[keep], 24))
+
+
 def test_check_labels_mends_ghosts_misses_and_swaps(rng):
     markers = _rigid_take(rng, T=150)
     points, offsets, truth = _cloud(markers, rng, drop=0.05)
@@ -510,6 +586,13 @@ def test_check_labels_rejects_bad_input(rng):
         check_labels(pts, off, lab, 2, misfit_labels=np.ones(3, bool))
     with pytest.raises(ValueError, match=r"relabel_from must be \(2,\) bool"):
         check_labels(pts, off, lab, 2, relabel_from=np.ones(1, bool))
+    with pytest.raises(ValueError, match="give both or neither"):
+        check_labels(pts, off, lab, 2, mirror=np.array([1, 0]))
+    for mirror, side, what in (([1, 0, -1], [1, -1, 0], r"\(2,\) integers"), ([1.0, 0.0], [1, -1], "integers"),
+                               ([1, 1], [1, -1], "two by two"), ([0, -1], [0, 0], "two by two"),
+                               ([1, 0], [1, 1], "opposite"), ([-1, -1], [1, 0], "opposite"), ([1, 0], [2, -2], "opposite")):
+        with pytest.raises(ValueError, match=what):
+            check_labels(pts, off, lab, 2, mirror=np.array(mirror), side=np.array(side))
     for bad in (dict(partners=0), dict(max_spread=0.0), dict(max_distance=-1.0), dict(reject=0.0), dict(accept=-0.1),
                 dict(margin=0.5), dict(min_frames=0), dict(sample_frames=0), dict(partners=2.5), dict(passes=0),
                 dict(swap_above=-0.01), dict(swap_gain=0.0), dict(swap_gain=1.5),
@@ -517,7 +600,7 @@ def test_check_labels_rejects_bad_input(rng):
                 dict(max_outside_unvoted=1.5), dict(use_votes=1), dict(fill_from_unchecked=None),
                 dict(fill_partners=0), dict(fill_partners=1.5), dict(fill_from_misfits=None),
                 dict(relabel_within=-0.001), dict(relabel_within=float("nan")), dict(relabel_partners=0),
-                dict(relabel_partners=2.0)):
+                dict(relabel_partners=2.0), dict(side_check=1)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 
@@ -547,6 +630,21 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
     # eighteenth release's; 0.40 and 0.46 also without fill_from_unchecked)
     assert (out != truth).sum() < 0.5 * (wrong != truth).sum()
     assert _one_point_per_label_and_frame(out, offsets)
+    # The side check, with the mirrors their names give, changes none of their own labels
+    # and exchanges back left/right pairs swapped for the whole take (measured: heels,
+    # radius and thigh markers all, ankles 99.9 % and 98.6 %; not the head's LHD / RHD,
+    # whose segment spans both sides).
+    from romo.labeling.pipeline import mirror_labels
+
+    mirror, side = mirror_labels(cap.marker_names)
+    np.testing.assert_array_equal(check_labels(points, offsets, truth, N, mirror=mirror, side=side),
+                                  check_labels(points, offsets, truth, N))
+    for left, right in (("LHEE", "RHEE"), ("LRAD", "RRAD"), ("LTHPA", "RTHPA"), ("LANL", "RANL")):
+        i, j = cap.marker_names.index(left), cap.marker_names.index(right)
+        pair = (truth == i) | (truth == j)
+        swapped = np.where(truth == i, j, np.where(truth == j, i, truth)).astype(np.int32)
+        out = check_labels(points, offsets, swapped, N, mirror=mirror, side=side)
+        assert (out[pair] == truth[pair]).mean() > 0.98
 
 
 def test_a_label_given_up_to_a_free_point_leaves_no_trace(rng):

@@ -50,6 +50,8 @@ ABLATIONS = {
         _FULL, rigid=dataclasses.replace(_FULL.rigid, fill_partners=3, fill_from_misfits=False)),
     "rigid check: no finger-labeled point to a body label": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_within=0.0)),
+    "rigid check without the side check": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, side_check=False)),
     "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(

@@ -888,6 +888,21 @@ def labels_from_confidences(raw: RawTake, conf: np.ndarray, feats: np.ndarray, n
 TOP_K = 8  # per-point confidences kept for the final labels (see label_batches)
 
 
+def mirror_labels(names, among: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Each label's left/right mirror (N,) int (-1: none) and side (N,) int8 (+1 left, -1
+    right, 0 neither), by name: "L" + x and "R" + x are mirrors when both are labels
+    (LMT1 and RMT1, LFHD and RFHD). among (N,) bool: only these labels get a mirror (None: all)."""
+    index = {n: i for i, n in enumerate(names)}
+    mirror = np.full(len(names), -1, np.int64)
+    side = np.zeros(len(names), np.int8)
+    allowed = np.ones(len(names), bool) if among is None else np.asarray(among, bool)
+    for i, n in enumerate(names):
+        j = index.get(("R" if n[:1] == "L" else "L") + n[1:]) if n[:1] in ("L", "R") else None
+        if j is not None and allowed[i] and allowed[j]:
+            mirror[i], side[i] = j, 1 if n[0] == "L" else -1
+    return mirror, side
+
+
 def own_votes(top_labels: np.ndarray, top_conf: np.ndarray, dustbin: np.ndarray, dustbin_weight: float) -> np.ndarray:
     """(P,) int64: the label each point votes for alone, as in the tracklets' votes (q = 0):
     its most confident label (top_labels (P, k), top_conf (P, k)), or -1 where
@@ -1017,8 +1032,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
                 votes = own_votes(top_labels, top_conf, dustbin, config.dustbin_weight)
                 voted_labels = body_labels
             finger_labels = None if parts is None else np.asarray(parts) > 0
+            mirror, side = mirror_labels(names, body_labels)
             labels = check_labels(raw.points, off, labels, N, config.rigid, votes, voted_labels, body_labels,
-                                  finger_labels)
+                                  finger_labels, mirror, side)
     markers = labeled_markers(raw.points, off, labels, N)
     real = labels >= 0
     own = top_labels == labels[:, None]

@@ -30,6 +30,9 @@ them), and each labeled point can be tested against them in its own frame:
    halves their residual (`swap_gain`), and with `relabel_within` those holding one of
    the labels check_labels is told may yield (the fingers', in label_batches), when
    they fit the missing label within that and over `relabel_partners` partners seen;
+0. first in each round, with `side_check` and the labels' mirrors given: a left/right
+   pair of labels whose points both lie on each other's side of the body for most of
+   the take (their rigid partners say so, swapped_sides) exchange labels throughout;
 5. again, `passes` rounds in all, each with pairs learned from the labels the round
    before left.
 
@@ -97,6 +100,10 @@ class RigidCheck:
         that is hidden fits the thumb's pairs when those pairs were learned from its
         wrong labels; a strict fit against the hand-back label's own partners is
         stronger evidence.
+    side_check: exchange a left/right pair of labels throughout the take where both are
+        on the wrong side (swapped_sides; check_labels needs the labels' mirror and side,
+        which label_batches gives for the body's labels). False: as before the
+        twentieth release.
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
@@ -121,6 +128,7 @@ class RigidCheck:
     fill_from_misfits: bool = True
     relabel_within: float = 0.004
     relabel_partners: int = 4
+    side_check: bool = True
     passes: int = 3
 
     def __post_init__(self):
@@ -147,6 +155,7 @@ class RigidCheck:
                               isinstance(self.fill_partners, (int, np.integer)) and self.fill_partners >= 1),
             "fill_from_misfits": (self.fill_from_misfits, "True or False",
                                   isinstance(self.fill_from_misfits, (bool, np.bool_))),
+            "side_check": (self.side_check, "True or False", isinstance(self.side_check, (bool, np.bool_))),
             "relabel_within": (self.relabel_within, ">= 0 metres", 0 <= self.relabel_within < np.inf),
             "relabel_partners": (self.relabel_partners, "an int >= 1",
                                  isinstance(self.relabel_partners, (int, np.integer)) and self.relabel_partners >= 1),
@@ -368,10 +377,40 @@ def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen
     return cand_point[chosen], cand_label[chosen]
 
 
+def swapped_sides(pairs: RigidPairs, mirror: np.ndarray, side: np.ndarray) -> np.ndarray:
+    """(N,) bool: the labels whose points lie on the other side of the body for most of
+    the take, so that they and their mirror labels are to be exchanged throughout.
+    mirror (N,) int: each label's left/right mirror (-1: none); side (N,) int: +1 left,
+    -1 right, 0 neither.
+
+    A label is on the wrong side when at least 2 of its rigid partners (pairs, learned
+    from the labels themselves), and more of them than on its own side, carry the other
+    side, counting only partners whose mirror is neither the label itself nor another of
+    its partners (a head band's or the pelvis' markers have their mirrors beside them:
+    those segments span both sides). It swaps with its mirror when that is on the wrong
+    side too: one foot's marker labeled as the other's for a whole take, and the other
+    way round. (A still head's band may find a shoulder marker among its partners and
+    lose its own side's front marker: one side's evidence alone is too weak.)"""
+    N = len(mirror)
+    partner = np.where(pairs.valid, pairs.partners, -1)  # (N, K)
+    their_mirror = np.where(partner >= 0, mirror[np.maximum(partner, 0)], -1)
+    beside = (their_mirror[:, :, None] == partner[:, None, :]).any(2) & (their_mirror >= 0)
+    usable = (partner >= 0) & ~beside & (their_mirror != np.arange(N)[:, None])
+    sided = np.where(usable, side[np.maximum(partner, 0)], 0)
+    own = side[:, None]
+    other = ((sided == -own) & (own != 0)).sum(1)
+    same = ((sided == own) & (own != 0)).sum(1)
+    wrong = (other >= 2) & (other > same)
+    has_mirror = mirror >= 0
+    m = np.maximum(mirror, 0)
+    return wrong & has_mirror & wrong[m]
+
+
 def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_labels: int,
                  check: RigidCheck = RigidCheck(), votes: np.ndarray | None = None,
                  voted_labels: np.ndarray | None = None, misfit_labels: np.ndarray | None = None,
-                 relabel_from: np.ndarray | None = None) -> np.ndarray:
+                 relabel_from: np.ndarray | None = None, mirror: np.ndarray | None = None,
+                 side: np.ndarray | None = None) -> np.ndarray:
     """The labels (P,) int32 after the rigid check (module docstring): doubtful labels
     exchanged, rejected points -1, free points that fit a missing label given it; still
     at most one point per label and frame. points (P, 3) metres,
@@ -396,7 +435,12 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
 
     relabel_from (N,) bool: with check.relabel_within, the labels whose points the fill
     may take for a missing label of misfit_labels on a strict fit (None: none; with
-    misfit_labels None the targets are any labels); label_batches gives the fingers'."""
+    misfit_labels None the targets are any labels); label_batches gives the fingers'.
+
+    mirror (N,) int, side (N,) int: with check.side_check, each label's left/right mirror
+    (-1: none; mirror[mirror[i]] == i) and its side (+1 left, -1 right, 0 for a label
+    without a mirror), for swapped_sides; both or neither (pipeline.mirror_labels makes
+    them from the names)."""
     points = np.asarray(points, np.float32)
     labels = np.asarray(labels)
     offsets = np.asarray(offsets, np.int64)
@@ -414,21 +458,47 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         if given is not None and np.shape(given) != (n_labels,):
             raise ValueError(f"check_labels: {name} must be ({n_labels},) bool, got shape {np.shape(given)}")
     misfit_labels = None if misfit_labels is None else np.asarray(misfit_labels, bool)
+    if (mirror is None) != (side is None):
+        raise ValueError("check_labels: mirror and side go together: give both or neither")
+    if mirror is not None:
+        mirror, side = np.asarray(mirror), np.asarray(side)
+        if mirror.shape != (n_labels,) or side.shape != (n_labels,) or mirror.dtype.kind not in "iu" \
+                or side.dtype.kind not in "iu":
+            raise ValueError(f"check_labels: mirror and side must be ({n_labels},) integers, "
+                             f"got {mirror.shape} {mirror.dtype} and {side.shape} {side.dtype}")
+        paired = mirror >= 0
+        if (mirror >= n_labels).any() or (mirror < -1).any() or (mirror[paired] == np.nonzero(paired)[0]).any() \
+                or (mirror[mirror[paired]] != np.nonzero(paired)[0]).any():
+            raise ValueError("check_labels: mirror must pair labels two by two (mirror[mirror[i]] == i, -1 for none)")
+        if not np.isin(side, (-1, 0, 1)).all() or (side[paired] == 0).any() or (side[paired] != -side[mirror[paired]]).any() \
+                or (side[~paired] != 0).any():
+            raise ValueError("check_labels: side must be +1 / -1 for mirrored labels (opposite to their mirror's), 0 for the others")
+        mirror, side = mirror.astype(np.int64), side.astype(np.int64)
     relabel_from = None if relabel_from is None else np.asarray(relabel_from, bool)
     out = labels.astype(np.int32, copy=True)
     if not len(points) or n_labels < 2:
         return out
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
-    for _ in range(check.passes):
+
+    def learned(out):
         markers = labeled_markers(points, offsets, out, n_labels)
         voted = None
         if votes is not None and voted_labels is not None:
             voted = np.zeros(markers.shape[:2], bool)
             own = (out >= 0) & (out == votes)
             voted[frame[own], out[own]] = True
-        pairs = rigid_pairs(markers, check, voted, voted_labels)
+        return markers, rigid_pairs(markers, check, voted, voted_labels)
+
+    for _ in range(check.passes):
+        markers, pairs = learned(out)
         if not pairs.valid.any():
             break
+        if check.side_check and mirror is not None:
+            swap = swapped_sides(pairs, mirror, side)
+            if swap.any():
+                moved = (out >= 0) & swap[np.maximum(out, 0)]
+                out[moved] = mirror[out[moved]]
+                markers, pairs = learned(out)
         residual, seen = _point_residuals(points, frame, out, markers, pairs)
         if check.swap_above < np.inf:
             a, b = _exchanges(points, frame, out, markers, pairs, check, residual, seen)
