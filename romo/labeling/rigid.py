@@ -13,7 +13,10 @@ them), and each labeled point can be tested against them in its own frame:
    pairs of the body's labels only in the frames where both points hold the label
    they vote for themselves: see check_labels); a
    labeled point's residual is the median of | |p - p_j| - d_j | over its label's
-   partners j seen in its frame;
+   partners j seen in its frame; with `side_check` and the labels' mirrors given, a
+   left/right pair of labels whose points both lie on each other's side of the body
+   (their partners say so, swapped_sides) first exchange labels throughout the take,
+   and the pairs are learned again;
 2. exchange (_exchanges): a point that fits its label worse than swap_above gives it
    to a free point of its frame, or swaps it with another such point, when that cuts
    the summed residual enough (a ghost 1-3 cm off a marker holding its label, two
@@ -30,9 +33,6 @@ them), and each labeled point can be tested against them in its own frame:
    halves their residual (`swap_gain`), and with `relabel_within` those holding one of
    the labels check_labels is told may yield (the fingers', in label_batches), when
    they fit the missing label within that and over `relabel_partners` partners seen;
-0. first in each round, with `side_check` and the labels' mirrors given: a left/right
-   pair of labels whose points both lie on each other's side of the body for most of
-   the take (their rigid partners say so, swapped_sides) exchange labels throughout;
 5. again, `passes` rounds in all, each with pairs learned from the labels the round
    before left.
 
@@ -103,7 +103,7 @@ class RigidCheck:
     side_check: exchange a left/right pair of labels throughout the take where both are
         on the wrong side (swapped_sides; check_labels needs the labels' mirror and side,
         which label_batches gives for the body's labels). False: as before the
-        twentieth release.
+        twenty-first release.
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
 
