@@ -352,15 +352,19 @@ def test_check_labels_matches_the_naive_loops(rng):
         assert (got[given_3] != 3).any() == check.fill_from_unchecked
 
 
+def _kept(points, offsets, truth, keep):
+    """The cloud's points where keep (P,) bool: points, offsets, truth (no frame is emptied)."""
+    frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    counts = np.bincount(frame[keep], minlength=len(offsets) - 1)
+    return points[keep], np.r_[0, np.cumsum(counts)].astype(np.int64), truth[keep]
+
+
 def _hidden_every_sixth_frame(points, offsets, truth, label):
     """The cloud without `label`'s marker in frames 0, 6, 12, ...: points, offsets, truth
     and the frame of each point."""
-    keep = np.ones(len(points), bool)
-    for t in range(0, len(offsets) - 1, 6):
-        idx = np.arange(offsets[t], offsets[t + 1])
-        keep[idx[truth[idx] == label]] = False
-    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
-    return points[keep], offsets, truth[keep], np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
+    points, offsets, truth = _kept(points, offsets, truth, ~((truth == label) & (frame % 6 == 0)))
+    return points, offsets, truth, np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
 
 
 def test_a_missing_label_takes_its_marker_back_from_a_label_nothing_checks(rng):
@@ -411,9 +415,7 @@ def test_a_missing_body_label_takes_its_marker_from_a_finger_label_that_fits_it(
     # marker's label); label 8 is then missing, and its own pairs, learned from the
     # other frames, place its marker on that point within the jitter.
     points, offsets, truth = _cloud(_rigid_take(rng, T=120, per_segment=6), rng, drop=0.0)
-    keep = truth != 19
-    offsets = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
-    points, truth = points[keep], truth[keep]
+    points, offsets, truth = _kept(points, offsets, truth, truth != 19)
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
     planted = np.nonzero((truth == 8) & (frame % 10 < 7))[0]
     pred = truth.copy()
@@ -483,10 +485,9 @@ def test_a_left_right_pair_swapped_for_the_whole_take_is_exchanged_back(rng):
     np.testing.assert_array_equal(check_labels(points, offsets, truth, 24, mirror=mirror, side=side),
                                   check_labels(points, offsets, truth, 24))
     # Label 2's marker hidden throughout: label 2 has no points, so no evidence; 8 stays.
-    keep = truth != 2
-    off = np.r_[0, np.cumsum(np.add.reduceat(keep, offsets[:-1]))].astype(np.int64)
-    np.testing.assert_array_equal(check_labels(points[keep], off, pred[keep], 24, mirror=mirror, side=side),
-                                  check_labels(points[keep], off, pred[keep], 24))
+    pts, off, wrong = _kept(points, offsets, pred, truth != 2)
+    np.testing.assert_array_equal(check_labels(pts, off, wrong, 24, mirror=mirror, side=side),
+                                  check_labels(pts, off, wrong, 24))
 
 
 def test_check_labels_mends_ghosts_misses_and_swaps(rng):

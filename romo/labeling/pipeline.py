@@ -335,7 +335,7 @@ def _strided_frames(seen: np.ndarray, step: int) -> tuple[np.ndarray, np.ndarray
     start = block * step
     middle = start + (np.minimum(step, B - start) - 1) // 2
     cost = np.abs(np.arange(B) - middle) + step * ~np.asarray(seen, bool)  # an unseen frame loses to any seen one
-    order = np.lexsort((np.arange(B), cost, block))
+    order = np.lexsort((cost, block))  # stable: ties stay in frame order
     first = np.r_[True, block[order][1:] != block[order][:-1]]
     return order[first], block
 

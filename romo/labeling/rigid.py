@@ -328,14 +328,15 @@ def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen
     free = labels < 0
     if check.fill_from_unchecked:
         free |= seen_partners[frame, np.maximum(labels, 0)] == 0
+    held = (labels >= 0) & ~free  # labeled points whose label is checked
+    doubtful = held & _doubtful(residual, seen, check)
     own = np.full(len(labels), np.inf)
     if check.fill_from_misfits:
-        misfit = (labels >= 0) & ~free & _doubtful(residual, seen, check)
-        free |= misfit
-        own[misfit] = residual[misfit]
+        own[doubtful] = residual[doubtful]
+        free |= doubtful
     relabel = np.zeros(len(labels), bool)
     if check.relabel_within > 0 and relabel_from is not None:
-        relabel = (labels >= 0) & ~free & ~_doubtful(residual, seen, check) & relabel_from[np.maximum(labels, 0)]
+        relabel = held & ~doubtful & relabel_from[np.maximum(labels, 0)]
         free |= relabel
     free = np.nonzero(free)[0]
     missing_t, missing_l = np.nonzero(np.isnan(markers[..., 0]) & (seen_partners >= check.fill_partners))
@@ -458,6 +459,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         if given is not None and np.shape(given) != (n_labels,):
             raise ValueError(f"check_labels: {name} must be ({n_labels},) bool, got shape {np.shape(given)}")
     misfit_labels = None if misfit_labels is None else np.asarray(misfit_labels, bool)
+    relabel_from = None if relabel_from is None else np.asarray(relabel_from, bool)
     if (mirror is None) != (side is None):
         raise ValueError("check_labels: mirror and side go together: give both or neither")
     if mirror is not None:
@@ -474,7 +476,6 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                 or (side[~paired] != 0).any():
             raise ValueError("check_labels: side must be +1 / -1 for mirrored labels (opposite to their mirror's), 0 for the others")
         mirror, side = mirror.astype(np.int64), side.astype(np.int64)
-    relabel_from = None if relabel_from is None else np.asarray(relabel_from, bool)
     out = labels.astype(np.int32, copy=True)
     if not len(points) or n_labels < 2:
         return out
