@@ -1088,7 +1088,8 @@ def test_wrist_routing_sends_the_body_nets_wrist_markers_near_a_hand_to_it():
 def test_body_points_are_tracked_in_a_frame_that_follows_the_body():
     # Five body markers 50 cm apart cross 8 cm per frame, more than th_pos (5 cm): in world
     # positions no tracklet passes a frame. In 1 frame of 4 each marker's dustbin wins;
-    # followed, each marker is one tracklet whose vote labels those frames too.
+    # followed, each marker is one tracklet whose vote labels those frames too (the
+    # continuity check, which would fill those frames from the paths, is off).
     from romo.labeling.pipeline import labels_from_confidences
     from romo.labeling.tracklets import TrackletConfig
 
@@ -1106,7 +1107,7 @@ def test_body_points_are_tracked_in_a_frame_that_follows_the_body():
     conf[hidden, marker[hidden]], conf[hidden, -1] = 0.2, 0.7
     feats = np.ones((5 * T, 4), np.float32)
     for follow, expected in ((False, np.where(hidden, -1, marker)), (True, marker)):
-        cfg = LabelConfig(batch_frames=5, tracklets=TrackletConfig(follow_body=follow))
+        cfg = LabelConfig(batch_frames=5, tracklets=TrackletConfig(follow_body=follow), continuity=None)
         out = labels_from_confidences(raw, conf, feats, names, cfg, parts)
         np.testing.assert_array_equal(out.point_labels, expected)
 

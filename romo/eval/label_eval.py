@@ -52,6 +52,9 @@ ABLATIONS = {
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_within=0.0)),
     "rigid check without the side check": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, side_check=False)),
+    "without the continuity check": dataclasses.replace(_FULL, continuity=None),
+    "continuity check after the rigid check only": dataclasses.replace(
+        _FULL, continuity=dataclasses.replace(_FULL.continuity, before_rigid=False)),
     "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),
     "conflicts per whole tracklet (not split)": dataclasses.replace(

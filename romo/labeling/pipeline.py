@@ -39,6 +39,7 @@ import numpy as np
 
 from romo import kernels
 from romo.kernels import centre_frames, repack
+from romo.labeling.continuity import ContinuityCheck, mend_glitches
 from romo.labeling.hand_refit import HandRefit, refit_hand_frames
 from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
                                  to_hand_frame)
@@ -109,6 +110,12 @@ class LabelConfig:
         distance (romo.labeling.rigid); None: off. It needs the whole take, so it runs
         with tracklets only (use_tracklets). On 16 training-split takes body / hand F1
         98.50 / 93.09 without it, 98.88 / 93.65 with it (docs/labeling.md).
+    continuity: before the rigid check (ContinuityCheck.before_rigid) and again after it,
+        every label checked against its own path through the frames around
+        (romo.labeling.continuity.mend_glitches): a label whose point strays from where
+        its positions a few frames before and after put it moves to the point there
+        (twenty-second release); None: off. Like the rigid check it runs with tracklets
+        only.
     workers: threads that run network batches side by side, each single-threaded
         (network_batches); None: torch.get_num_threads(), 1: one batch at a time on
         torch's threads. The labels do not depend on it.
@@ -147,6 +154,7 @@ class LabelConfig:
     workers: int | None = None
     tracklets: TrackletConfig = field(default_factory=TrackletConfig)
     rigid: RigidCheck | None = field(default_factory=RigidCheck)
+    continuity: ContinuityCheck | None = field(default_factory=ContinuityCheck)
     turn_guard: TurnGuard | None = field(default_factory=TurnGuard)
     hand_refit: HandRefit | None = field(default_factory=HandRefit)
 
@@ -176,6 +184,8 @@ class LabelConfig:
             raise ValueError(f"LabelConfig.workers: expected an int >= 1 or None, got {self.workers!r}")
         if self.rigid is not None and not isinstance(self.rigid, RigidCheck):
             raise ValueError(f"LabelConfig.rigid: expected a RigidCheck or None, got {self.rigid!r}")
+        if self.continuity is not None and not isinstance(self.continuity, ContinuityCheck):
+            raise ValueError(f"LabelConfig.continuity: expected a ContinuityCheck or None, got {self.continuity!r}")
         if self.turn_guard is not None and not isinstance(self.turn_guard, TurnGuard):
             raise ValueError(f"LabelConfig.turn_guard: expected a TurnGuard or None, got {self.turn_guard!r}")
         if self.hand_refit is not None and not isinstance(self.hand_refit, HandRefit):
@@ -189,7 +199,8 @@ class LabelConfig:
         return tuple(getattr(self, f.name) for f in fields(self) if f.name not in LABEL_STAGE_FIELDS)
 
 
-LABEL_STAGE_FIELDS = frozenset({"use_tracklets", "use_features", "resolve_sides", "dustbin_weight", "tracklets", "rigid"})
+LABEL_STAGE_FIELDS = frozenset({"use_tracklets", "use_features", "resolve_sides", "dustbin_weight", "tracklets", "rigid",
+                                "continuity"})
 
 
 def _sinkhorn_rows(scores, dustbin: float, iters: int, counts: np.ndarray) -> np.ndarray:
@@ -935,8 +946,9 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     (ScorePool); the labels are resolved once the take is over, then go through the
     rigid check (config.rigid, romo.labeling.rigid.check_labels; given parts and with
     config.rigid.use_votes, with each point's own vote and the body's labels as
-    voted_labels). Between batches only
-    the tracklet ids (P,), each point's TOP_K most confident labels with their
+    voted_labels), with the continuity check (config.continuity,
+    romo.labeling.continuity.mend_glitches, every label) before and after it. Between
+    batches only the tracklet ids (P,), each point's TOP_K most confident labels with their
     confidences and its dustbin confidence are kept, with the sums of the open
     tracklets and the candidate labels of the closed ones (ScorePool). A point's
     reported confidence is that of its final label when the label is among its TOP_K
@@ -1025,6 +1037,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
         raise ValueError(f"batches ended at frame {done} of {T}")
     if stream is not None:
         labels = pool.labels(ids, off)
+        if config.continuity is not None and config.continuity.before_rigid:  # fewer glitches in the pairs it learns
+            labels = mend_glitches(raw.points, off, labels, np.arange(N), config.continuity, raw.rate)
         if config.rigid is not None:
             votes, voted_labels = None, None
             body_labels = None if parts is None else np.asarray(parts) == 0
@@ -1035,6 +1049,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             mirror, side = mirror_labels(names, body_labels)
             labels = check_labels(raw.points, off, labels, N, config.rigid, votes, voted_labels, body_labels,
                                   finger_labels, mirror, side)
+        if config.continuity is not None:
+            labels = mend_glitches(raw.points, off, labels, np.arange(N), config.continuity, raw.rate)
     markers = labeled_markers(raw.points, off, labels, N)
     real = labels >= 0
     own = top_labels == labels[:, None]
