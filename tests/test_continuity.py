@@ -68,8 +68,14 @@ def mend_glitches_naive(points, offsets, labels, among, check, rate):
                 if j == b or rj > check.accept or rj > check.gain * rb:
                     continue
                 q = int(labels[j])
-                if q >= 0:
-                    if q not in among or not known[t, among.index(q)] or b < 0:
+                if q >= 0 and q not in among:
+                    continue
+                if q >= 0 and not known[t, among.index(q)]:
+                    if not check.take_unpredicted:
+                        continue
+                    q = -1  # taken from a label without a prediction: the old point is left unlabeled
+                elif q >= 0:
+                    if b < 0:
                         continue
                     qs = among.index(q)
                     if not rj + _dist(points[b], pred[t, qs]) < check.gain * (rb + _dist(points[j], pred[t, qs])):
@@ -134,7 +140,8 @@ def test_flank_predictions_are_exact_on_straight_paths():
 
 
 @pytest.mark.parametrize("config", [dict(), dict(passes=1), dict(gain=1.0, accept=0.02), dict(swap_above=0.0),
-                                    dict(reach_s=0.05, min_pairs=1), dict(min_pairs=4, passes=3)])
+                                    dict(reach_s=0.05, min_pairs=1), dict(min_pairs=4, passes=3),
+                                    dict(take_unpredicted=False), dict(take_unpredicted=False, min_pairs=4)])
 def test_mend_glitches_matches_the_naive_loops(rng, config):
     """Crowded fingertip-like paths (1.2 cm apart, +-4 mm jitter), a third of the markers
     hidden per frame, ghosts beside markers, and neighbours' labels exchanged or dropped in
@@ -252,6 +259,24 @@ def test_a_point_goes_to_the_label_that_predicts_it_best():
     assert (out[:a] == labels[:a]).all() and (out[a + 2:] == labels[a + 2:]).all()
 
 
+def test_a_label_seen_for_one_frame_gives_up_its_point_only_with_take_unpredicted(rng):
+    """Marker 1's point holds label 3 for one frame (label 3 is seen nowhere else, so it has
+    no prediction there) while label 1 is missing: with take_unpredicted label 1 takes its
+    point back and label 3 goes missing; without it nothing moves."""
+    T, N = 40, 3
+    pos = _paths(T, N, rng)
+    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    t = 20
+    marker = offsets[t] + np.nonzero(truth[offsets[t]:offsets[t + 1]] == 1)[0][0]
+    wrong = truth.copy()
+    wrong[marker] = 3
+    np.testing.assert_array_equal(mend_glitches(points, offsets, wrong, np.arange(4), ContinuityCheck(), 120.0), truth)
+    np.testing.assert_array_equal(
+        mend_glitches(points, offsets, wrong, np.arange(4), ContinuityCheck(take_unpredicted=False), 120.0), wrong)
+    # Label 3 not checked at all: never taken, whatever take_unpredicted says.
+    np.testing.assert_array_equal(mend_glitches(points, offsets, wrong, np.arange(3), ContinuityCheck(), 120.0), wrong)
+
+
 def test_labels_outside_among_are_never_taken_nor_moved(rng):
     T, N = 60, 4
     pos = _paths(T, N, rng)
@@ -328,7 +353,8 @@ def test_mend_glitches_rejects_bad_input(rng):
             mend_glitches(*args)
     for kw in (dict(reach_s=0), dict(reach_s=float("inf")), dict(min_pairs=0), dict(min_pairs=1.5),
                dict(min_pairs=True), dict(swap_above=-0.001), dict(accept=float("nan")), dict(gain=0),
-               dict(gain=1.5), dict(passes=0), dict(passes=2.0), dict(before_rigid=1)):
+               dict(gain=1.5), dict(passes=0), dict(passes=2.0), dict(before_rigid=1),
+               dict(take_unpredicted=None)):
         with pytest.raises(ValueError, match="ContinuityCheck"):
             ContinuityCheck(**kw)
 

@@ -1112,6 +1112,51 @@ def test_body_points_are_tracked_in_a_frame_that_follows_the_body():
         np.testing.assert_array_equal(out.point_labels, expected)
 
 
+def test_the_continuity_check_runs_before_and_after_the_rigid_check(rng, monkeypatch):
+    """label_batches runs mend_glitches on every label before the rigid check, without
+    take_unpredicted, and after it with the configuration as given; before_rigid False
+    leaves the second run alone, and continuity None both."""
+    from romo.labeling import pipeline
+    from romo.labeling.continuity import ContinuityCheck
+
+    take = still_take(frames=30)
+    names = default_template().layout.names
+    N = len(names)
+    truth = np.where(take.labels >= 0, take.labels, N)
+    conf = rng.random((len(truth), N + 1)).astype(np.float32) ** 4
+    conf[np.arange(len(truth)), truth] += 0.6
+    conf /= conf.sum(1, keepdims=True)
+    calls, checks = [], []
+    real_mend, real_check = pipeline.mend_glitches, pipeline.check_labels
+
+    def mend(points, offsets, labels, among, config, rate):
+        calls.append(("mend", config, np.array(among)))
+        return real_mend(points, offsets, labels, among, config, rate)
+
+    def check(*args, **kwargs):
+        calls.append(("rigid", None, None))
+        return real_check(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "mend_glitches", mend)
+    monkeypatch.setattr(pipeline, "check_labels", check)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    given = ContinuityCheck(accept=0.02)
+    feats = np.ones((len(truth), 4), np.float32)
+    pipeline.labels_from_confidences(raw, conf, feats, names, LabelConfig(continuity=given))
+    assert [c[0] for c in calls] == ["mend", "rigid", "mend"]
+    assert calls[0][1] == dataclasses.replace(given, take_unpredicted=False) and calls[2][1] == given
+    assert all((c[2] == np.arange(N)).all() for c in calls if c[0] == "mend")
+    calls.clear()
+    pipeline.labels_from_confidences(raw, conf, feats, names,
+                                     LabelConfig(continuity=dataclasses.replace(given, before_rigid=False)))
+    assert [c[0] for c in calls] == ["rigid", "mend"]
+    calls.clear()
+    pipeline.labels_from_confidences(raw, conf, feats, names, LabelConfig(continuity=None))
+    assert [c[0] for c in calls] == ["rigid"]
+    with pytest.raises(ValueError, match="LabelConfig.continuity"):
+        LabelConfig(continuity=dict(accept=0.01))
+
+
 def test_the_rigid_check_runs_on_the_pooled_labels(rng):
     from romo.labeling.pipeline import labels_from_confidences
     from romo.labeling.rigid import RigidCheck, check_labels

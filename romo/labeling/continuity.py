@@ -10,7 +10,8 @@ prediction (or which is missing at t) gives it to the nearest point of the frame
 that lies within `accept` of the prediction and nearer than `gain` times the holder:
 an unlabeled point takes the label (the holder, if any, is left unlabeled); a point
 holding another checked label exchanges labels with the holder when that cuts the two
-residuals' sum to under `gain` times what it was (mend_glitches).
+residuals' sum to under `gain` times what it was, and with `take_unpredicted` a point
+holding a label that has no prediction in its frame gives it up (mend_glitches).
 
 What it is for: the greedy tracklets break, for a frame or a few, where fingertips
 1-2 cm apart jitter (the grab profile's +-5 mm per axis), and the pieces take their
@@ -44,6 +45,11 @@ class ContinuityCheck:
     before_rigid: label_batches runs the check before the rigid check as well as after it
         (the rigid check then learns its pairs from labels with fewer glitches); False:
         after it only.
+    take_unpredicted: a point whose label has no prediction in its frame (too few flank
+        pairs: a label seen there for a frame or two) may be taken too; its own label
+        then goes missing there and the old point, if any, is left unlabeled. False:
+        only unlabeled points and exchanges. label_batches turns it off for the run
+        before the rigid check (docs/labeling.md, stage 8).
 
     The distances were chosen at 120 Hz (docs/labeling.md); at lower rates the flanks lie
     further apart in time and their interpolation is looser, but on training-split takes
@@ -57,6 +63,7 @@ class ContinuityCheck:
     gain: float = 0.9
     passes: int = 3
     before_rigid: bool = True
+    take_unpredicted: bool = True
 
     def __post_init__(self):
         checks = {
@@ -69,6 +76,8 @@ class ContinuityCheck:
             "passes": (self.passes, "an int >= 1", isinstance(self.passes, (int, np.integer))
                        and not isinstance(self.passes, bool) and self.passes >= 1),
             "before_rigid": (self.before_rigid, "True or False", isinstance(self.before_rigid, (bool, np.bool_))),
+            "take_unpredicted": (self.take_unpredicted, "True or False",
+                                 isinstance(self.take_unpredicted, (bool, np.bool_))),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -148,7 +157,8 @@ def mend_glitches(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, a
     Per pass, the candidate moves of every frame and label are found from the same
     predictions, then taken in order of the new point's residual (the point nearest a
     prediction first; ties by frame, then label), each only while neither of its points
-    has changed in that pass. A point holding a label not `among` is never taken.
+    has changed in that pass. A point holding a label not `among` is never taken; one
+    holding a label without a prediction in its frame only with config.take_unpredicted.
     Frames go window_frames at a time (with a margin either side; the labels do not
     depend on it), so memory stays bounded on long takes.
     """
@@ -242,11 +252,17 @@ def _mend_frames(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, am
         t_c, l_c, b_c, j_c, rb_c, rj_c = t_f[ok], l_f[ok], old[ok], new[ok], r_old[t_f, l_f][ok], r_new[ok]
         q_c = labels[j_c]
         qs_c = slot_of[np.maximum(q_c, 0)]
-        # A point holding a label gives it up only in an exchange, with a label checked here,
-        # predicted in that frame, whose prediction the old point fits instead.
+        # A point holding a label gives it up in an exchange, with a label checked here,
+        # predicted in that frame, whose prediction the old point fits instead; or, with
+        # take_unpredicted, when its label is checked but has no prediction there.
         swap = (q_c >= 0) & (qs_c >= 0) & (b_c >= 0)
         swap[swap] &= known[t_c[swap], qs_c[swap]]
         keep = q_c < 0
+        if config.take_unpredicted:
+            unpredicted = (q_c >= 0) & (qs_c >= 0)
+            unpredicted[unpredicted] &= ~known[t_c[unpredicted], qs_c[unpredicted]]
+            keep |= unpredicted
+            q_c = np.where(unpredicted, -1, q_c)  # the old point is left unlabeled
         if swap.any():
             p_q = pred[t_c[swap], qs_c[swap]]
             rjq = _distances(points[j_c[swap]].astype(np.float64), p_q)

@@ -33,7 +33,7 @@ import concurrent.futures
 import contextlib
 import copy
 import threading
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -114,8 +114,9 @@ class LabelConfig:
         every label checked against its own path through the frames around
         (romo.labeling.continuity.mend_glitches): a label whose point strays from where
         its positions a few frames before and after put it moves to the point there
-        (twenty-second release); None: off. Like the rigid check it runs with tracklets
-        only.
+        (twenty-second release); None: off. The run before the rigid check never takes
+        a point whose label has no prediction there (ContinuityCheck.take_unpredicted is
+        for the run after it). Like the rigid check it runs with tracklets only.
     workers: threads that run network batches side by side, each single-threaded
         (network_batches); None: torch.get_num_threads(), 1: one batch at a time on
         torch's threads. The labels do not depend on it.
@@ -1038,7 +1039,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     if stream is not None:
         labels = pool.labels(ids, off)
         if config.continuity is not None and config.continuity.before_rigid:  # fewer glitches in the pairs it learns
-            labels = mend_glitches(raw.points, off, labels, np.arange(N), config.continuity, raw.rate)
+            before = replace(config.continuity, take_unpredicted=False)
+            labels = mend_glitches(raw.points, off, labels, np.arange(N), before, raw.rate)
         if config.rigid is not None:
             votes, voted_labels = None, None
             body_labels = None if parts is None else np.asarray(parts) == 0
