@@ -601,6 +601,8 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     monkeypatch.setattr(label_eval, "network_confidences", lambda m, raw, cfg: passes.append(cfg) or real(m, raw, cfg))
     out = label_eval.evaluate(model, [take, take], default_template().layout.parts, per_take=True)
     assert set(out) == set(label_eval.ABLATIONS)
+    # Every row's name fits the table's first column.
+    assert max(len(name) for name in label_eval.ABLATIONS) <= 52
     # Per take: the same take twice scores as the two pooled.
     for r in out.values():
         assert len(r["takes"]) == 2

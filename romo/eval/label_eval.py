@@ -55,7 +55,7 @@ ABLATIONS = {
     "without the continuity check": dataclasses.replace(_FULL, continuity=None),
     "continuity check after the rigid check only": dataclasses.replace(
         _FULL, continuity=dataclasses.replace(_FULL.continuity, before_rigid=False)),
-    "continuity check: no point taken from an unpredicted label": dataclasses.replace(
+    "continuity check: unpredicted labels kept": dataclasses.replace(
         _FULL, continuity=dataclasses.replace(_FULL.continuity, take_unpredicted=False)),
     "tracklets ranked by votes, not share (RoMo's order)": dataclasses.replace(
         _FULL, tracklets=dataclasses.replace(_FULL.tracklets, share_prior_s=None)),

@@ -1,4 +1,4 @@
-"""Take-level check of finger labels against each label's own path through the frames around.
+"""Take-level check of the labels against each label's own path through the frames around.
 
 A marker moves smoothly from one frame to the next, so where a label is seen a few
 frames before and after frame t, those positions say where its marker is at t: the
@@ -16,8 +16,9 @@ holding a label that has no prediction in its frame gives it up (mend_glitches).
 What it is for: the greedy tracklets break, for a frame or a few, where fingertips
 1-2 cm apart jitter (the grab profile's +-5 mm per axis), and the pieces take their
 labels from their own few votes. On 8 training-split grasp takes (twenty-first
-release) a third of the finger errors were runs of 1-4 frames flanked by right labels
-on both sides, most of them two fingertips that exchanged labels.
+release) 41 % of the finger markers' wrongly labeled points lay in runs of 1-4 frames,
+nearly all with right labels on both sides, most of them two fingertips that exchanged
+labels. label_batches checks every label, the body's too.
 
 Units: metres and seconds. Nothing here reads the networks or the orientation.
 """
@@ -151,7 +152,7 @@ def _nearest_points(padded: np.ndarray, frames: np.ndarray, targets: np.ndarray,
 def mend_glitches(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, among: np.ndarray,
                   config: ContinuityCheck, rate: float, window_frames: int = 2048) -> np.ndarray:
     """labels (P,) ints in [-1, N) of points (P, 3) metres, frames by offsets (T + 1,) -> new labels
-    (P,) where the labels `among` (1-D label ids; label_batches: the fingers') were moved to
+    (P,) where the labels `among` (1-D label ids; label_batches: all of them) were moved to
     the points their own paths predict (module docstring; config, rate in Hz).
 
     Per pass, the candidate moves of every frame and label are found from the same
