@@ -4,7 +4,9 @@ The networks live in romo.nets; this package holds what runs around them:
 pipeline.py (the stages, frame batch by frame batch), hands.py (the hand frames the
 hand net works in), hand_refit.py (those frames fitted again to the wrist and hand-back
 markers a first pass found), turns.py (the guard on the body aligner's turns), rigid.py
-(the take-level check of the labels), sides.py (the thumb-side test, off by default),
+(the take-level check of the labels against rigid marker pairs), continuity.py (the
+check of each label against its own path through the frames around), sides.py (the
+thumb-side test, off by default),
 tracklets.py (the tracklet stage and its frame-rate rule) and model.py (the bundle of
 trained networks, its file, and the default model).
 docs/labeling.md describes the whole stage.
