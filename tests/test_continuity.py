@@ -107,6 +107,20 @@ def _paths(T, N, rng, speed=0.004, jitter=0.0, spacing=0.03):
     return pos + rng.uniform(-jitter, jitter, pos.shape)
 
 
+def _scrambled(truth, offsets, rng, swap_share, drop_share=0.0):
+    """truth with two labels of a frame exchanged in a swap_share of the frames, and one
+    dropped in a drop_share of them."""
+    labels = truth.copy()
+    for t in range(len(offsets) - 1):
+        idx = np.arange(offsets[t], offsets[t + 1])
+        if len(idx) >= 2 and rng.random() < swap_share:
+            a, b = rng.choice(idx, 2, replace=False)
+            labels[a], labels[b] = labels[b], labels[a]
+        if drop_share and len(idx) and rng.random() < drop_share:
+            labels[rng.choice(idx)] = -1
+    return labels
+
+
 def _one_point_per_label_and_frame(labels, offsets):
     for t in range(len(offsets) - 1):
         got = labels[offsets[t]:offsets[t + 1]]
@@ -161,14 +175,7 @@ def test_mend_glitches_matches_the_naive_loops(rng, config):
                 labs[t] = np.append(labs[t], -1)
         points, truth = np.concatenate(frames), np.concatenate(labs)
         offsets = np.cumsum([0] + [len(f) for f in frames])
-        labels = truth.copy()
-        for t in range(T):
-            idx = np.arange(offsets[t], offsets[t + 1])
-            if len(idx) >= 2 and rng.random() < 0.7:
-                a, b = rng.choice(idx, 2, replace=False)
-                labels[a], labels[b] = labels[b], labels[a]
-            if len(idx) and rng.random() < 0.2:
-                labels[rng.choice(idx)] = -1
+        labels = _scrambled(truth, offsets, rng, swap_share=0.7, drop_share=0.2)
         among = np.array([0, 1, 2, 4])  # labels 3 and 5 are not checked
         got = mend_glitches(points, offsets, labels, among, check, 120.0)
         want = mend_glitches_naive(points, offsets, labels, among, check, 120.0)
@@ -389,12 +396,7 @@ def test_windows_of_frames_give_the_labels_of_the_whole_take(rng, window):
     T, N = 90, 6
     pos = _paths(T, N, rng, jitter=0.004, spacing=0.012)
     points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=1, drop=0.2, ghost_low=-0.02, ghost_high=0.08)
-    labels = truth.copy()
-    for t in range(T):
-        idx = np.arange(offsets[t], offsets[t + 1])
-        if len(idx) >= 2 and rng.random() < 0.6:
-            a, b = rng.choice(idx, 2, replace=False)
-            labels[a], labels[b] = labels[b], labels[a]
+    labels = _scrambled(truth, offsets, rng, swap_share=0.6)
     whole = mend_glitches(points, offsets, labels, np.arange(N), ContinuityCheck(), 120.0, window_frames=10**6)
     assert (whole != labels).sum() > 10
     np.testing.assert_array_equal(

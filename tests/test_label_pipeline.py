@@ -1114,6 +1114,14 @@ def test_body_points_are_tracked_in_a_frame_that_follows_the_body():
         np.testing.assert_array_equal(out.point_labels, expected)
 
 
+def _leaning_confidences(labels, n_labels, rng):
+    """(P, n_labels + 1) noisy confidences that lean to the true labels (dustbin for ghosts)."""
+    truth = np.where(labels >= 0, labels, n_labels)
+    conf = rng.random((len(truth), n_labels + 1)).astype(np.float32) ** 4
+    conf[np.arange(len(truth)), truth] += 0.6
+    return conf / conf.sum(1, keepdims=True)
+
+
 def test_the_continuity_check_runs_before_and_after_the_rigid_check(rng, monkeypatch):
     """label_batches runs mend_glitches on every label before the rigid check, without
     take_unpredicted, and after it with the configuration as given; before_rigid False
@@ -1124,11 +1132,8 @@ def test_the_continuity_check_runs_before_and_after_the_rigid_check(rng, monkeyp
     take = still_take(frames=30)
     names = default_template().layout.names
     N = len(names)
-    truth = np.where(take.labels >= 0, take.labels, N)
-    conf = rng.random((len(truth), N + 1)).astype(np.float32) ** 4
-    conf[np.arange(len(truth)), truth] += 0.6
-    conf /= conf.sum(1, keepdims=True)
-    calls, checks = [], []
+    conf = _leaning_confidences(take.labels, N, rng)
+    calls = []
     real_mend, real_check = pipeline.mend_glitches, pipeline.check_labels
 
     def mend(points, offsets, labels, among, config, rate):
@@ -1143,7 +1148,7 @@ def test_the_continuity_check_runs_before_and_after_the_rigid_check(rng, monkeyp
     monkeypatch.setattr(pipeline, "check_labels", check)
     raw = RawTake(take.points, take.offsets, take.rate)
     given = ContinuityCheck(accept=0.02)
-    feats = np.ones((len(truth), 4), np.float32)
+    feats = np.ones((len(conf), 4), np.float32)
     pipeline.labels_from_confidences(raw, conf, feats, names, LabelConfig(continuity=given))
     assert [c[0] for c in calls] == ["mend", "rigid", "mend"]
     assert calls[0][1] == dataclasses.replace(given, take_unpredicted=False) and calls[2][1] == given
@@ -1166,23 +1171,21 @@ def test_the_rigid_check_runs_on_the_pooled_labels(rng):
     # A still body with ghosts, labeled by noisy confidences that lean to the truth; in
     # its first 5 frames one marker's point is 0.5 m off its place, where it forms a
     # tracklet of its own that keeps the marker's label. With the check on, the labels
-    # are those pooled labels after check_labels, which drops those 5.
+    # are those pooled labels after check_labels, which drops those 5 (the continuity
+    # check, which runs around the rigid check, is off here).
     take = still_take(frames=60)
     names = default_template().layout.names
     N = len(names)
-    truth = np.where(take.labels >= 0, take.labels, N)
-    conf = rng.random((len(truth), N + 1)).astype(np.float32) ** 4
-    conf[np.arange(len(truth)), truth] += 0.6
-    conf /= conf.sum(1, keepdims=True)
+    conf = _leaning_confidences(take.labels, N, rng)
     frame = np.repeat(np.arange(len(take.offsets) - 1), np.diff(take.offsets))
     moved = (take.labels == names.index("LFHD")) & (frame < 5)
     points = take.points.copy()
     points[moved] += np.float32([0.5, 0.0, 0.0])
     raw = RawTake(points, take.offsets, take.rate)
-    feats = np.zeros((len(truth), 1), np.float32)
+    feats = np.zeros((len(conf), 1), np.float32)
     check = RigidCheck()
-    off = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=None))
-    on = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=check))
+    off = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, continuity=None, rigid=None))
+    on = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, continuity=None, rigid=check))
     want = check_labels(raw.points, raw.offsets, off.point_labels, N, check)
     np.testing.assert_array_equal(on.point_labels, want)
     assert (off.point_labels[moved] == names.index("LFHD")).all() and (on.point_labels[moved] == -1).all()
@@ -1194,21 +1197,21 @@ def test_the_rigid_check_runs_on_the_pooled_labels(rng):
     # Given the labels' parts, the check gets each point's own vote (its arg-max against
     # the weighted dustbin) and the body's labels, unless use_votes is off.
     parts = np.asarray(default_template().layout.parts)
-    pooled = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=None), parts)
-    voted = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, rigid=check), parts)
+    pooled = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, continuity=None, rigid=None), parts)
+    voted = labels_from_confidences(raw, conf, feats, names, LabelConfig(use_features=False, continuity=None, rigid=check), parts)
     weighted = conf.copy()
     weighted[:, N] *= LabelConfig().dustbin_weight
     votes = np.where(weighted.argmax(1) < N, weighted.argmax(1), -1)
     np.testing.assert_array_equal(voted.point_labels, check_labels(raw.points, raw.offsets, pooled.point_labels, N,
                                                                    check, votes, parts == 0))
-    unvoted = LabelConfig(use_features=False, rigid=dataclasses.replace(check, use_votes=False))
+    unvoted = LabelConfig(use_features=False, continuity=None, rigid=dataclasses.replace(check, use_votes=False))
     np.testing.assert_array_equal(labels_from_confidences(raw, conf, feats, names, unvoted, parts).point_labels,
                                   check_labels(raw.points, raw.offsets, pooled.point_labels, N, check))
     # Single frame (no tracklets): no check, it needs the take.
-    single = LabelConfig(use_features=False, use_tracklets=False)
+    single = LabelConfig(use_features=False, continuity=None, use_tracklets=False)
     np.testing.assert_array_equal(labels_from_confidences(raw, conf, feats, names, single).point_labels,
                                   labels_from_confidences(raw, conf, feats, names,
-                                                          LabelConfig(use_features=False, use_tracklets=False,
+                                                          LabelConfig(use_features=False, continuity=None, use_tracklets=False,
                                                                       rigid=None)).point_labels)
     with pytest.raises(ValueError, match="rigid"):
         LabelConfig(rigid=0.02)
