@@ -41,7 +41,6 @@ def mend_glitches_naive(points, offsets, labels, among, check, rate):
     T = len(offsets) - 1
     among = [int(a) for a in among]
     reach = max(2, int(round(check.reach_s * rate)))
-    N = max(max(among, default=-1), int(labels.max(initial=-1))) + 1
     for _ in range(check.passes):
         markers = np.full((T, len(among), 3), np.nan)
         holder = {}
@@ -92,7 +91,6 @@ def mend_glitches_naive(points, offsets, labels, among, check, rate):
             if b >= 0:
                 labels[b] = q
                 changed.add(b)
-    assert N >= 0
     return labels
 
 
@@ -119,6 +117,11 @@ def _scrambled(truth, offsets, rng, swap_share, drop_share=0.0):
         if drop_share and len(idx) and rng.random() < drop_share:
             labels[rng.choice(idx)] = -1
     return labels
+
+
+def _clean_take(pos, rng):
+    """Marker positions (T, N, 3) as a raw take, every marker seen, no ghost: (points, offsets, truth)."""
+    return shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
 
 
 def _one_point_per_label_and_frame(labels, offsets):
@@ -191,10 +194,10 @@ def test_short_glitches_are_mended_and_right_labels_stay(rng):
     T, N = 200, 8
     check = ContinuityCheck()
     pos = _paths(T, N, rng, jitter=0.005)
-    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    points, offsets, truth = _clean_take(pos, rng)
     np.testing.assert_array_equal(mend_glitches(points, offsets, truth, np.arange(N), check, 120.0), truth)
     pos = _paths(T, N, rng, jitter=0.002)
-    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    points, offsets, truth = _clean_take(pos, rng)
     wrong = truth.copy()
     planted = []
     for t in range(10, T - 10, 10):
@@ -227,7 +230,7 @@ def test_short_glitches_are_mended_and_right_labels_stay(rng):
 def test_a_ghost_holding_a_label_for_a_frame_gives_it_back(rng):
     T, N = 80, 4
     pos = _paths(T, N, rng)
-    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    points, offsets, truth = _clean_take(pos, rng)
     # A ghost 2 cm from marker 2 in frame 40 holds its label; the marker is unlabeled.
     t = 40
     ghost = pos[t, 2] + np.array([0.0, 0.02, 0.0])
@@ -272,7 +275,7 @@ def test_a_label_seen_for_one_frame_gives_up_its_point_only_with_take_unpredicte
     point back and label 3 goes missing; without it nothing moves."""
     T, N = 40, 3
     pos = _paths(T, N, rng)
-    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    points, offsets, truth = _clean_take(pos, rng)
     t = 20
     marker = offsets[t] + np.nonzero(truth[offsets[t]:offsets[t + 1]] == 1)[0][0]
     wrong = truth.copy()
@@ -287,7 +290,7 @@ def test_a_label_seen_for_one_frame_gives_up_its_point_only_with_take_unpredicte
 def test_labels_outside_among_are_never_taken_nor_moved(rng):
     T, N = 60, 4
     pos = _paths(T, N, rng)
-    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    points, offsets, truth = _clean_take(pos, rng)
     t = 30
     idx = np.arange(offsets[t], offsets[t + 1])
     a, b = idx[truth[idx] == 1][0], idx[truth[idx] == 2][0]
@@ -322,7 +325,7 @@ def test_the_reach_follows_the_frame_rate():
 
 def test_mend_glitches_keeps_the_label_dtype_and_leaves_its_input(rng):
     pos = _paths(20, 3, rng)
-    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    points, offsets, truth = _clean_take(pos, rng)
     labels = truth.astype(np.int32)
     labels[offsets[10]:offsets[11]] = labels[offsets[10]:offsets[11]][::-1]
     before = labels.copy()
@@ -338,7 +341,7 @@ def test_mend_glitches_keeps_the_label_dtype_and_leaves_its_input(rng):
 
 def test_mend_glitches_rejects_bad_input(rng):
     pos = _paths(10, 3, rng)
-    points, offsets, truth = shuffled_frames(pos, rng, n_ghosts=0, drop=0.0, ghost_low=0, ghost_high=0)
+    points, offsets, truth = _clean_take(pos, rng)
     c = ContinuityCheck()
     ids = np.arange(3)
     bad = [

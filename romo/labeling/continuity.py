@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from romo.labeling.rigid import nan_median
+from romo.labeling.rigid import labeled_markers, nan_median
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ class ContinuityCheck:
 def flank_predictions(markers: np.ndarray, reach: int, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
     """Where each label is predicted from its own positions in the frames around.
 
-    markers (T, L, 3) positions, NaN where a label is not seen; reach R >= 1.
+    markers (T, L, 3) positions (metres), NaN where a label is not seen; reach R >= 1 frames.
     Returns pred (T, L, 3) float64: per coordinate, the median over the pairs
     1 <= i, j <= R with the label seen at t - i and t + j of
     x(t - i) + i / (i + j) (x(t + j) - x(t - i)), NaN where no pair is; and pairs (T, L)
@@ -124,15 +124,6 @@ def flank_predictions(markers: np.ndarray, reach: int, chunk: int = 512) -> tupl
 def _distances(points: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """|points - targets| along the last axis, metres (the one formula the tests' naive check shares)."""
     return np.sqrt(((points - targets) ** 2).sum(-1))
-
-
-def _paths_of(points, frame, labels, slot_of, T, L) -> np.ndarray:
-    """(T, L, 3) float32 positions of the checked labels (slot_of: label id -> index or -1), NaN unseen."""
-    paths = np.full((T, L, 3), np.nan, np.float32)
-    slot = np.where(labels >= 0, slot_of[np.maximum(labels, 0)], -1)
-    mine = slot >= 0
-    paths[frame[mine], slot[mine]] = points[mine]
-    return paths
 
 
 def _nearest_points(padded: np.ndarray, frames: np.ndarray, targets: np.ndarray, rows: int = 8192):
@@ -218,7 +209,7 @@ def _mend_frames(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, am
     padded[frame, np.arange(len(points)) - offsets[frame]] = points
     slot_of = np.full(n_labels, -1, np.int64)  # label id -> its index in among, -1 if not checked
     slot_of[among] = np.arange(len(among))
-    pred, pairs = flank_predictions(_paths_of(points, frame, labels, slot_of, T, len(among)), reach)
+    pred, pairs = flank_predictions(labeled_markers(points, offsets, labels, n_labels)[:, among], reach)
     for round_ in range(config.passes):
         holder = np.full((T, n_labels), -1, np.int64)
         real = labels >= 0
@@ -228,7 +219,7 @@ def _mend_frames(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, am
             if len(moved) == 0:
                 break
             pred[:, moved], pairs[:, moved] = flank_predictions(
-                _paths_of(points, frame, labels, slot_of, T, len(among))[:, moved], reach)
+                labeled_markers(points, offsets, labels, n_labels)[:, among[moved]], reach)
         known = pairs >= config.min_pairs  # (T, L)
         held = holder[:, among]  # (T, L)
         r_old = np.full(known.shape, np.inf)
@@ -269,14 +260,13 @@ def _mend_frames(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, am
             rjq = _distances(points[j_c[swap]].astype(np.float64), p_q)
             rbq = _distances(points[b_c[swap]].astype(np.float64), p_q)
             keep[swap] = rj_c[swap] + rbq < config.gain * (rb_c[swap] + rjq)
-        moves = list(zip(rj_c[keep], t_c[keep], l_c[keep], b_c[keep], j_c[keep], q_c[keep]))
-        if not moves:
+        if not keep.any():
             break
-        order = np.lexsort(tuple(np.array([m[k] for m in moves]) for k in (2, 1, 0)))
+        # Nearest first; ties by frame, then label.
+        order = np.lexsort((l_c[keep], t_c[keep], rj_c[keep]))
         changed = np.zeros(len(points), bool)
         before_pass = labels.copy()
-        for k in order:
-            _, t, lab_slot, b, j, q = moves[k]
+        for lab_slot, b, j, q in zip(l_c[keep][order], b_c[keep][order], j_c[keep][order], q_c[keep][order]):
             if changed[j] or (b >= 0 and changed[b]):
                 continue
             labels[j] = among[lab_slot]
