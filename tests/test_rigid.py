@@ -247,6 +247,34 @@ def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None
                 out[a], out[b] = labels[b], labels[a]
         labels = out.copy()
         markers = labeled_markers(points, offsets, labels, n_labels)
+    if check.relabel_held and check.relabel_within > 0 and relabel_from is not None:
+        # A point holding a label of relabel_from takes a held target label on a strict fit
+        # (its own label counted missing) that beats the holder's residual by swap_gain.
+        takeovers = []
+        for t in range(T):
+            frame_points = range(offsets[t], offsets[t + 1])
+            for a in frame_points:
+                if labels[a] < 0 or (misfit_labels is not None and not misfit_labels[labels[a]]):
+                    continue
+                r_a, n_a = residual(points[a], t, labels[a], markers)
+                if n_a < 2:
+                    continue
+                for b in frame_points:
+                    if b == a or labels[b] < 0 or not relabel_from[labels[b]] \
+                            or np.sum((points[a] - points[b]) ** 2) >= check.max_distance ** 2:
+                        continue
+                    without = markers.copy()
+                    without[t, labels[b]] = np.nan
+                    r_b, n_b = residual(points[b], t, labels[a], without)
+                    if n_b >= check.relabel_partners and r_b < check.relabel_within and r_b < check.swap_gain * r_a:
+                        takeovers.append((-(r_a - r_b), len(takeovers), a, b))
+        used = set()
+        for _, _, a, b in sorted(takeovers):
+            if a not in used and b not in used:
+                used |= {a, b}
+                out[b], out[a] = labels[a], -1
+        labels = out.copy()
+        markers = labeled_markers(points, offsets, labels, n_labels)
     doubtful = {}  # point -> its residual, for the fill from misfits
     for t in range(T):
         for p in range(offsets[t], offsets[t + 1]):
@@ -437,6 +465,59 @@ def test_a_missing_body_label_takes_its_marker_from_a_finger_label_that_fits_it(
         np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 24, check, targets, yielding), pred)
     # Nor without relabel_from (check_labels' default).
     np.testing.assert_array_equal(check_labels(points, offsets, pred, 24, misfit_labels=body), pred)
+
+
+def _thumb_beside_hand_back(rng, T=120):
+    """A take of 24 labels (18 "body", 6 "fingers") where finger marker 19 swings 1.4 cm
+    about body marker 8, on no segment (a thumb beside a hand-back marker), the two
+    given each other's labels in frames 40-75: points, offsets, truth, pred, stretch
+    (P,) bool (the points of those frames)."""
+    markers = _rigid_take(rng, T=T, per_segment=6)
+    swing = 1.5 * np.sin(np.arange(T) / 4.0)[:, None]
+    along = markers[:, 9] - markers[:, 8]
+    along /= np.linalg.norm(along, axis=1, keepdims=True)
+    normal = np.cross(along, markers[:, 10] - markers[:, 8])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    markers[:, 19] = markers[:, 8] + 0.014 * (np.cos(swing) * normal + np.sin(swing) * np.cross(normal, along))
+    points, offsets, truth = _cloud(markers, rng, drop=0.0)
+    frame = np.repeat(np.arange(T), np.diff(offsets))
+    stretch = (frame >= 40) & (frame < 76)
+    pred = truth.copy()
+    pred[stretch & (truth == 8)] = 19
+    pred[stretch & (truth == 19)] = 8
+    return points, offsets, truth, pred, stretch
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_finger_label_gives_way_to_a_strict_fit_of_the_body_label_its_neighbour_holds(seed):
+    # Marker 19's point holds label 8 for 36 frames: 1.4 cm off, it fits 8's pairs too
+    # well to be doubtful, and 8 is not missing, so only the takeover mends it: marker
+    # 8's point, holding 19, fits label 8 strictly and takes it; marker 19's point is
+    # left unlabeled (label 19, back on no point, may then go to it by the fill).
+    points, offsets, truth, pred, stretch = _thumb_beside_hand_back(np.random.default_rng(seed))
+    body, fingers = np.arange(24) < 18, np.arange(24) >= 18
+    out = check_labels(points, offsets, pred, 24, misfit_labels=body, relabel_from=fingers)
+    np.testing.assert_array_equal(out, check_labels_naive(points, offsets, pred, 24, RigidCheck(), body, fingers))
+    eight, nineteen = truth == 8, truth == 19
+    assert (out[eight & stretch] == 8).mean() >= 0.5  # where the swing leaves 19's point far enough off
+    # Right labels stay, but for a chance fit: in one frame of seed 1, 19's point lies
+    # closer to 8's pairs than 8's own point (jittered by 1 mm), and the two change places.
+    assert (out[~stretch] != pred[~stretch]).sum() <= 2
+    np.testing.assert_array_equal(out[~eight & ~nineteen], pred[~eight & ~nineteen])
+    assert _one_point_per_label_and_frame(out, offsets)
+    # Without the rule, without relabel_from, where 8 is no target, where 19 may not yield,
+    # or asked for a gain the fit does not give: the swap stays.
+    for check, targets, yielding in ((RigidCheck(relabel_held=False), body, fingers),
+                                     (RigidCheck(relabel_within=0.0), body, fingers),
+                                     (RigidCheck(), body & (np.arange(24) != 8), fingers),
+                                     (RigidCheck(), body, fingers & (np.arange(24) != 19)),
+                                     (RigidCheck(), body, None)):
+        got = check_labels(points, offsets, pred, 24, check, misfit_labels=targets, relabel_from=yielding)
+        np.testing.assert_array_equal(got[eight & stretch], 19)
+        np.testing.assert_array_equal(got, check_labels_naive(points, offsets, pred, 24, check, targets, yielding))
+    strict = check_labels(points, offsets, pred, 24, RigidCheck(swap_gain=0.05), misfit_labels=body,
+                          relabel_from=fingers)
+    assert (strict[eight & stretch] == 8).sum() < (out[eight & stretch] == 8).sum()
 
 
 def _sides(N=24):

@@ -50,6 +50,8 @@ ABLATIONS = {
         _FULL, rigid=dataclasses.replace(_FULL.rigid, fill_partners=3, fill_from_misfits=False)),
     "rigid check: no finger-labeled point to a body label": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_within=0.0)),
+    "rigid check: strict fits take missing labels only": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False)),
     "rigid check without the side check": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, side_check=False)),
     "without the continuity check": dataclasses.replace(_FULL, continuity=None),

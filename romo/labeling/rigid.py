@@ -20,7 +20,9 @@ them), and each labeled point can be tested against them in its own frame:
 2. exchange (_exchanges): a point that fits its label worse than swap_above gives it
    to a free point of its frame, or swaps it with another such point, when that cuts
    the summed residual enough (a ghost 1-3 cm off a marker holding its label, two
-   neighbours given each other's label);
+   neighbours given each other's label); then, with `relabel_held`, a point holding one
+   of the labels check_labels is told may yield (the fingers') takes a target label (the
+   body's) from the point holding it, on the strict fit of step 4 (_takeovers);
 3. reject: a point whose residual exceeds `reject` loses its label (a ghost near the
    body taking an occluded marker's label);
 4. fill (_fills): a label missing from a frame goes to a free point of that frame
@@ -100,6 +102,15 @@ class RigidCheck:
         that is hidden fits the thumb's pairs when those pairs were learned from its
         wrong labels; a strict fit against the hand-back label's own partners is
         stronger evidence.
+    relabel_held: with relabel_within, such a point may also take a label of
+        misfit_labels that another point of its frame holds (_takeovers), on the same
+        strict fit and when it fits the label under swap_gain times the holder's
+        residual (over at least 2 partners seen); the holder is left unlabeled and the
+        taker's own label goes missing in that frame. A thumb marker 1-1.5 cm from the
+        hand-back marker, given each other's labels for a stretch: the thumb's point fits
+        the hand-back label a little worse than the hand-back marker does (2-6 mm
+        against 0.4-2 mm on one training-split take), too little to be doubtful. False:
+        as before the twenty-third release.
     side_check: exchange a left/right pair of labels throughout the take where both are
         on the wrong side (swapped_sides; check_labels needs the labels' mirror and side,
         which label_batches gives for the body's labels). False: as before the
@@ -129,6 +140,7 @@ class RigidCheck:
     relabel_within: float = 0.004
     relabel_partners: int = 4
     side_check: bool = True
+    relabel_held: bool = True
     passes: int = 3
 
     def __post_init__(self):
@@ -156,6 +168,7 @@ class RigidCheck:
             "fill_from_misfits": (self.fill_from_misfits, "True or False",
                                   isinstance(self.fill_from_misfits, (bool, np.bool_))),
             "side_check": (self.side_check, "True or False", isinstance(self.side_check, (bool, np.bool_))),
+            "relabel_held": (self.relabel_held, "True or False", isinstance(self.relabel_held, (bool, np.bool_))),
             "relabel_within": (self.relabel_within, ">= 0 metres", 0 <= self.relabel_within < np.inf),
             "relabel_partners": (self.relabel_partners, "an int >= 1",
                                  isinstance(self.relabel_partners, (int, np.integer)) and self.relabel_partners >= 1),
@@ -314,6 +327,35 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
     return a[keep], b[keep]
 
 
+def _takeovers(points, frame, labels, markers, pairs, check, residual, seen, misfit_labels,
+               relabel_from) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b) point ids: b, holding a label of relabel_from, takes a's label, which is one
+    of misfit_labels ((N,) bool; None: any), when b fits it within check.relabel_within
+    over check.relabel_partners partners seen (b's own label counted missing, as it then
+    is) and under check.swap_gain times a's residual (over MIN_REJECT_PARTNERS partners
+    seen); they lie within check.max_distance. Best gain first, each point in at most one.
+    residual, seen: _point_residuals of the labels."""
+    held = labels >= 0
+    target = held & (seen >= MIN_REJECT_PARTNERS)
+    if misfit_labels is not None:
+        target &= misfit_labels[np.maximum(labels, 0)]
+    a, b = _same_frame_pairs(np.nonzero(target)[0], np.nonzero(held & relabel_from[np.maximum(labels, 0)])[0], frame)
+    near = (a != b) & (np.einsum("mc,mc->m", points[a] - points[b], points[a] - points[b]) < check.max_distance ** 2)
+    a, b = a[near], b[near]
+    if not len(a):
+        return a, b
+    missing = np.full((len(b), 3), np.nan, np.float32)
+    fit, n_seen = _median_residuals(points[b], frame[b], labels[a], markers, pairs, (labels[b], missing))
+    ok = (n_seen >= check.relabel_partners) & (fit < check.relabel_within) & (fit < check.swap_gain * residual[a])
+    a, b, gain = a[ok], b[ok], (residual[a] - fit)[ok]
+    taken = np.zeros(len(labels), bool)
+    keep = np.zeros(len(a), bool)
+    for i in np.argsort(-gain, kind="stable"):  # few: a strict fit is rare
+        if not taken[a[i]] and not taken[b[i]]:
+            taken[a[i]] = taken[b[i]] = keep[i] = True
+    return a[keep], b[keep]
+
+
 def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen,
            misfit_labels=None, relabel_from=None) -> tuple[np.ndarray, np.ndarray]:
     """(point ids, label ids) of the free points that take a missing label (see the module):
@@ -435,7 +477,8 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
     they mended on training-split takes).
 
     relabel_from (N,) bool: with check.relabel_within, the labels whose points the fill
-    may take for a missing label of misfit_labels on a strict fit (None: none; with
+    may take for a missing label of misfit_labels on a strict fit, and (check.relabel_held)
+    that may take such a label from the point that holds it (None: none; with
     misfit_labels None the targets are any labels); label_batches gives the fingers'.
 
     mirror (N,) int, side (N,) int: with check.side_check, each label's left/right mirror
@@ -512,6 +555,16 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                 # Only the frames of the exchanges have new residuals.
                 again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
                 residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
+        if check.relabel_held and check.relabel_within > 0 and relabel_from is not None:
+            a, b = _takeovers(points, frame, out, markers, pairs, check, residual, seen, misfit_labels, relabel_from)
+            if len(a):
+                label_a, label_b = out[a], out[b]
+                out[b], out[a] = label_a, -1
+                markers[frame[b], label_a] = points[b]
+                markers[frame[b], label_b] = np.nan
+                again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
+                residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
+                residual[a], seen[a] = np.nan, 0
         drop = (out >= 0) & (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)  # moved ones are free
         markers[frame[drop], out[drop]] = np.nan
         out[drop] = -1
