@@ -699,6 +699,12 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
     N = cap.markers.shape[1]
     out = check_labels(points, offsets, truth, N)
     assert (out != truth).mean() < 0.002  # measured: 0.10 % and 0.11 %
+    # With the hand and foot markers as the labels that may yield and take the others on
+    # a strict fit (the fingers' role in label_batches): measured 0.10 % and 0.12 %.
+    distal = np.array([n.endswith("HAND") or n[1:3] == "FT" for n in cap.marker_names])
+    assert distal.sum() == 8
+    yielding = check_labels(points, offsets, truth, N, misfit_labels=~distal, relabel_from=distal)
+    assert (yielding != truth).mean() < 0.002
     # In every tenth frame two labels swapped, in every tenth another one missed.
     rng = np.random.default_rng(1)
     wrong = truth.copy()
