@@ -1122,6 +1122,39 @@ def _leaning_confidences(labels, n_labels, rng):
     return conf / conf.sum(1, keepdims=True)
 
 
+def test_the_rigid_check_is_told_which_labels_yield_to_strict_fits(rng, monkeypatch):
+    """label_batches gives check_labels the body's labels as the targets of strict fits
+    (misfit_labels) and every label as those whose points may yield (relabel_from), or
+    the fingers' alone with RigidCheck.relabel_body False; none without parts."""
+    from romo.labeling import pipeline
+    from romo.labeling.rigid import RigidCheck
+
+    take = still_take(frames=30)
+    template = default_template()
+    names, parts = template.layout.names, template.layout.parts
+    conf = _leaning_confidences(take.labels, len(names), rng)
+    seen = []
+    real_check = pipeline.check_labels
+
+    def check(points, offsets, labels, n_labels, config, votes, voted_labels, misfit_labels, relabel_from, *rest):
+        seen.append((misfit_labels, relabel_from))
+        return real_check(points, offsets, labels, n_labels, config, votes, voted_labels, misfit_labels, relabel_from,
+                          *rest)
+
+    monkeypatch.setattr(pipeline, "check_labels", check)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    feats = np.ones((len(conf), 4), np.float32)
+    for relabel_body, yielding in ((True, np.ones(len(names), bool)), (False, np.asarray(parts) > 0)):
+        seen.clear()
+        config = LabelConfig(rigid=RigidCheck(relabel_body=relabel_body))
+        pipeline.labels_from_confidences(raw, conf, feats, names, config, parts)
+        np.testing.assert_array_equal(seen[0][0], np.asarray(parts) == 0)
+        np.testing.assert_array_equal(seen[0][1], yielding)
+    seen.clear()
+    pipeline.labels_from_confidences(raw, conf, feats, names, LabelConfig())
+    assert seen == [(None, None)]
+
+
 def test_the_continuity_check_runs_before_and_after_the_rigid_check(rng, monkeypatch):
     """label_batches runs mend_glitches on every label before the rigid check, without
     take_unpredicted, and after it with the configuration as given; before_rigid False

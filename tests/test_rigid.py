@@ -248,8 +248,9 @@ def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None
         labels = out.copy()
         markers = labeled_markers(points, offsets, labels, n_labels)
     if check.relabel_held and check.relabel_within > 0 and relabel_from is not None:
-        # A point holding a label of relabel_from takes a held target label on a strict fit
-        # (its own label counted missing) that beats the holder's residual by swap_gain.
+        # An unlabeled point or one holding a label of relabel_from takes a held target label
+        # on a strict fit (its own label counted missing) that beats the holder's residual
+        # by swap_gain.
         takeovers = []
         for t in range(T):
             frame_points = range(offsets[t], offsets[t + 1])
@@ -260,11 +261,12 @@ def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None
                 if n_a < 2:
                     continue
                 for b in frame_points:
-                    if b == a or labels[b] < 0 or not relabel_from[labels[b]] \
+                    if b == a or (labels[b] >= 0 and not relabel_from[labels[b]]) \
                             or np.sum((points[a] - points[b]) ** 2) >= check.max_distance ** 2:
                         continue
                     without = markers.copy()
-                    without[t, labels[b]] = np.nan
+                    if labels[b] >= 0:
+                        without[t, labels[b]] = np.nan
                     r_b, n_b = residual(points[b], t, labels[a], without)
                     if n_b >= check.relabel_partners and r_b < check.relabel_within and r_b < check.swap_gain * r_a:
                         takeovers.append((-(r_a - r_b), len(takeovers), a, b))
@@ -520,6 +522,68 @@ def test_a_finger_label_gives_way_to_a_strict_fit_of_the_body_label_its_neighbou
     assert (strict[eight & stretch] == 8).sum() < (out[eight & stretch] == 8).sum()
 
 
+@pytest.mark.parametrize("seed", [0, 2, 3])
+def test_a_missing_label_takes_its_marker_from_a_neighbour_label_learned_from_it(seed):
+    # Marker 8 is hidden in 7 frames out of 10, and there marker 9's point holds label 8
+    # (a wrist marker given its hidden neighbour's label): 8's pairs are learned from
+    # marker 9 and fit it, while label 9, missing there, fits it strictly by the pairs of
+    # its own right frames. With every label allowed to yield (label_batches' relabel_from
+    # with RigidCheck.relabel_body), 9 takes its point back and 8 goes missing.
+    rng = np.random.default_rng(seed)
+    points, offsets, truth = _cloud(_rigid_take(rng, T=120, per_segment=6), rng, drop=0.0)
+    frame = np.repeat(np.arange(120), np.diff(offsets))
+    points, offsets, truth = _kept(points, offsets, truth, ~((truth == 8) & (frame % 10 < 7)))
+    frame = np.repeat(np.arange(120), np.diff(offsets))
+    pred = truth.copy()
+    pred[(truth == 9) & (frame % 10 < 7)] = 8
+    every = np.ones(24, bool)
+    out = check_labels(points, offsets, pred, 24, relabel_from=every)
+    np.testing.assert_array_equal(out, truth)
+    np.testing.assert_array_equal(check_labels_naive(points, offsets, pred, 24, RigidCheck(), None, every), truth)
+    # Where 8 may not yield, or without relabel_from: the planted labels stay.
+    for yielding in (np.arange(24) != 8, None):
+        got = check_labels(points, offsets, pred, 24, relabel_from=yielding)
+        assert (got[(truth == 9) & (pred == 8)] == 8).all()
+        np.testing.assert_array_equal(got, check_labels_naive(points, offsets, pred, 24, RigidCheck(), None, yielding))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_an_unlabeled_marker_takes_its_label_from_a_near_ghost_that_fits_it_too_well(seed):
+    # In every third frame a ghost 1.2 cm off marker 8, across its segment, holds label 8
+    # and marker 8's point is unlabeled: the ghost fits 8's pairs too well to be doubtful,
+    # so no exchange moves it, but marker 8's point fits them strictly and takes it.
+    rng = np.random.default_rng(seed)
+    markers = _rigid_take(rng, T=120, per_segment=6)
+    points, offsets, truth = _cloud(markers, rng, drop=0.0)
+    along = markers[:, 9] - markers[:, 8]
+    across = np.cross(along, markers[:, 10] - markers[:, 8])
+    ghost = markers[:, 8] + 0.012 * across / np.linalg.norm(across, axis=1, keepdims=True)
+    cloud, labels, counts = [], [], np.diff(offsets)
+    for t in range(120):
+        cloud.append(points[offsets[t]:offsets[t + 1]])
+        labels.append(truth[offsets[t]:offsets[t + 1]])
+        if t % 3 == 0:
+            cloud.append(ghost[t][None])
+            labels.append(np.array([-1], np.int32))
+            counts[t] += 1
+    points, truth = np.concatenate(cloud).astype(np.float32), np.concatenate(labels)
+    offsets = np.r_[0, np.cumsum(counts)]
+    is_ghost = np.zeros(len(truth), bool)
+    is_ghost[offsets[1:][::3] - 1] = True  # each such frame's last point
+    frame = np.repeat(np.arange(120), counts)
+    pred = truth.copy()
+    pred[is_ghost] = 8
+    pred[(truth == 8) & (frame % 3 == 0)] = -1
+    every = np.ones(24, bool)
+    out = check_labels(points, offsets, pred, 24, relabel_from=every)
+    np.testing.assert_array_equal(out, check_labels_naive(points, offsets, pred, 24, RigidCheck(), None, every))
+    off = check_labels(points, offsets, pred, 24, RigidCheck(relabel_held=False), relabel_from=every)
+    assert (off[is_ghost] == 8).all()  # measured: 12-29 of the 40 keep it with the rule
+    assert (out[is_ghost] == 8).sum() <= 0.75 * is_ghost.sum()
+    assert ((out == 8) == (truth == 8))[~is_ghost & (pred != -1)].all()  # right labels stay
+    assert _one_point_per_label_and_frame(out, offsets)
+
+
 def _sides(N=24):
     """Labels 0-5 the left foot's, 6-11 their mirrors on the right foot; on segment 2 a band
     across the middle (12 <-> 13 and 14 <-> 15 mirrored, 16 and 17 on the midline);
@@ -699,12 +763,10 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
     N = cap.markers.shape[1]
     out = check_labels(points, offsets, truth, N)
     assert (out != truth).mean() < 0.002  # measured: 0.10 % and 0.11 %
-    # With the hand and foot markers as the labels that may yield and take the others on
-    # a strict fit (the fingers' role in label_batches): measured 0.10 % and 0.12 %.
-    distal = np.array([n.endswith("HAND") or n[1:3] == "FT" for n in cap.marker_names])
-    assert distal.sum() == 8
-    yielding = check_labels(points, offsets, truth, N, misfit_labels=~distal, relabel_from=distal)
-    assert (yielding != truth).mean() < 0.002
+    # With every label free to yield to a strict fit (label_batches' relabel_from):
+    # measured 0.10 % and 0.12 %.
+    every = np.ones(N, bool)
+    assert (check_labels(points, offsets, truth, N, relabel_from=every) != truth).mean() < 0.002
     # In every tenth frame two labels swapped, in every tenth another one missed.
     rng = np.random.default_rng(1)
     wrong = truth.copy()
@@ -715,8 +777,10 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
         wrong[a], wrong[b], wrong[c] = truth[b], truth[a], -1
     out = check_labels(points, offsets, wrong, N)
     # measured: 0.34 and 0.41 of the planted errors stay (0.39 and 0.44 with fill_partners 3, the
-    # eighteenth release's; 0.40 and 0.46 also without fill_from_unchecked)
+    # eighteenth release's; 0.40 and 0.46 also without fill_from_unchecked; 0.34 and 0.44 with
+    # every label free to yield to a strict fit)
     assert (out != truth).sum() < 0.5 * (wrong != truth).sum()
+    assert (check_labels(points, offsets, wrong, N, relabel_from=every) != truth).sum() < 0.5 * (wrong != truth).sum()
     assert _one_point_per_label_and_frame(out, offsets)
     # The side check, with the mirrors their names give, changes none of their own labels
     # and exchanges back left/right pairs swapped for the whole take (measured: heels,

@@ -52,6 +52,10 @@ ABLATIONS = {
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_within=0.0)),
     "rigid check: strict fits take missing labels only": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False)),
+    "rigid check: strict fits move finger labels only": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_body=False)),
+    "rigid check as in the twenty-second release": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False, relabel_body=False)),
     "rigid check without the side check": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, side_check=False)),
     "without the continuity check": dataclasses.replace(_FULL, continuity=None),

@@ -947,7 +947,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     (ScorePool); the labels are resolved once the take is over, then go through the
     rigid check (config.rigid, romo.labeling.rigid.check_labels; given parts and with
     config.rigid.use_votes, with each point's own vote and the body's labels as
-    voted_labels), with the continuity check (config.continuity,
+    voted_labels; the body's labels as misfit_labels, and as relabel_from every label with
+    config.rigid.relabel_body, else the fingers'), with the continuity check (config.continuity,
     romo.labeling.continuity.mend_glitches, every label) before and after it. Between
     batches only the tracklet ids (P,), each point's TOP_K most confident labels with their
     confidences and its dustbin confidence are kept, with the sums of the open
@@ -1047,10 +1048,12 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             if config.rigid.use_votes and parts is not None:
                 votes = own_votes(top_labels, top_conf, dustbin, config.dustbin_weight)
                 voted_labels = body_labels
-            finger_labels = None if parts is None else np.asarray(parts) > 0
+            yielding = None  # the labels whose points may yield to a strict fit of a body label
+            if parts is not None:
+                yielding = np.ones(N, bool) if config.rigid.relabel_body else np.asarray(parts) > 0
             mirror, side = mirror_labels(names, body_labels)
             labels = check_labels(raw.points, off, labels, N, config.rigid, votes, voted_labels, body_labels,
-                                  finger_labels, mirror, side)
+                                  yielding, mirror, side)
         if config.continuity is not None:
             labels = mend_glitches(raw.points, off, labels, np.arange(N), config.continuity, raw.rate)
     markers = labeled_markers(raw.points, off, labels, N)

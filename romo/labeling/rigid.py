@@ -20,9 +20,10 @@ them), and each labeled point can be tested against them in its own frame:
 2. exchange (_exchanges): a point that fits its label worse than swap_above gives it
    to a free point of its frame, or swaps it with another such point, when that cuts
    the summed residual enough (a ghost 1-3 cm off a marker holding its label, two
-   neighbours given each other's label); then, with `relabel_held`, a point holding one
-   of the labels check_labels is told may yield (the fingers') takes a target label (the
-   body's) from the point holding it, on the strict fit of step 4 (_takeovers);
+   neighbours given each other's label); then, with `relabel_held`, an unlabeled point
+   or one holding a label check_labels is told may yield (every label, in
+   label_batches) takes a target label (the body's) from the point holding it, on the
+   strict fit of step 4 (_takeovers);
 3. reject: a point whose residual exceeds `reject` loses its label (a ghost near the
    body taking an occluded marker's label);
 4. fill (_fills): a label missing from a frame goes to a free point of that frame
@@ -102,15 +103,20 @@ class RigidCheck:
         that is hidden fits the thumb's pairs when those pairs were learned from its
         wrong labels; a strict fit against the hand-back label's own partners is
         stronger evidence.
-    relabel_held: with relabel_within, such a point may also take a label of
-        misfit_labels that another point of its frame holds (_takeovers), on the same
-        strict fit and when it fits the label under swap_gain times the holder's
-        residual (over at least 2 partners seen); the holder is left unlabeled and the
-        taker's own label goes missing in that frame. A thumb marker 1-1.5 cm from the
-        hand-back marker, given each other's labels for a stretch: the thumb's point fits
-        the hand-back label a little worse than the hand-back marker does (2-6 mm
-        against 0.4-2 mm on one training-split take), too little to be doubtful. False:
-        as before the twenty-third release.
+    relabel_held: with relabel_within, such a point, or an unlabeled one, may also take
+        a label of misfit_labels that another point of its frame holds (_takeovers), on
+        the same strict fit and when it fits the label under swap_gain times the
+        holder's residual (over at least 2 partners seen); the holder is left unlabeled
+        and the taker's own label, if any, goes missing in that frame. A thumb marker
+        1-1.5 cm from the hand-back marker, given each other's labels for a stretch:
+        the thumb's point fits the hand-back label a little worse than the hand-back
+        marker does (2-6 mm against 0.4-2 mm on one training-split take), too little to
+        be doubtful. False: as before the twenty-third release.
+    relabel_body: label_batches lets the points holding the body's labels yield to
+        those strict fits as well as the fingers' (check_labels' relabel_from: every
+        label); a wrist marker holding its hidden neighbour's label for most of a take
+        fits that label's pairs, learned from it, as well as its own. False: the
+        fingers' alone, as in the twentieth to twenty-second releases.
     side_check: exchange a left/right pair of labels throughout the take where both are
         on the wrong side (swapped_sides; check_labels needs the labels' mirror and side,
         which label_batches gives for the body's labels). False: as before the
@@ -141,6 +147,7 @@ class RigidCheck:
     relabel_partners: int = 4
     side_check: bool = True
     relabel_held: bool = True
+    relabel_body: bool = True
     passes: int = 3
 
     def __post_init__(self):
@@ -169,6 +176,7 @@ class RigidCheck:
                                   isinstance(self.fill_from_misfits, (bool, np.bool_))),
             "side_check": (self.side_check, "True or False", isinstance(self.side_check, (bool, np.bool_))),
             "relabel_held": (self.relabel_held, "True or False", isinstance(self.relabel_held, (bool, np.bool_))),
+            "relabel_body": (self.relabel_body, "True or False", isinstance(self.relabel_body, (bool, np.bool_))),
             "relabel_within": (self.relabel_within, ">= 0 metres", 0 <= self.relabel_within < np.inf),
             "relabel_partners": (self.relabel_partners, "an int >= 1",
                                  isinstance(self.relabel_partners, (int, np.integer)) and self.relabel_partners >= 1),
@@ -329,17 +337,18 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
 
 def _takeovers(points, frame, labels, markers, pairs, check, residual, seen, misfit_labels,
                relabel_from) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b) point ids: b, holding a label of relabel_from, takes a's label, which is one
-    of misfit_labels ((N,) bool; None: any), when b fits it within check.relabel_within
-    over check.relabel_partners partners seen (b's own label counted missing, as it then
-    is) and under check.swap_gain times a's residual (over MIN_REJECT_PARTNERS partners
-    seen); they lie within check.max_distance. Best gain first, each point in at most one.
-    residual, seen: _point_residuals of the labels."""
+    """(a, b) point ids: b, unlabeled or holding a label of relabel_from, takes a's label,
+    which is one of misfit_labels ((N,) bool; None: any), when b fits it within
+    check.relabel_within over check.relabel_partners partners seen (b's own label counted
+    missing, as it then is) and under check.swap_gain times a's residual (over
+    MIN_REJECT_PARTNERS partners seen); they lie within check.max_distance. Best gain
+    first, each point in at most one. residual, seen: _point_residuals of the labels."""
     held = labels >= 0
     target = held & (seen >= MIN_REJECT_PARTNERS)
     if misfit_labels is not None:
         target &= misfit_labels[np.maximum(labels, 0)]
-    a, b = _same_frame_pairs(np.nonzero(target)[0], np.nonzero(held & relabel_from[np.maximum(labels, 0)])[0], frame)
+    takers = ~held | relabel_from[np.maximum(labels, 0)]
+    a, b = _same_frame_pairs(np.nonzero(target)[0], np.nonzero(takers)[0], frame)
     near = (a != b) & (np.einsum("mc,mc->m", points[a] - points[b], points[a] - points[b]) < check.max_distance ** 2)
     a, b = a[near], b[near]
     if not len(a):
@@ -478,8 +487,9 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
 
     relabel_from (N,) bool: with check.relabel_within, the labels whose points the fill
     may take for a missing label of misfit_labels on a strict fit, and (check.relabel_held)
-    that may take such a label from the point that holds it (None: none; with
-    misfit_labels None the targets are any labels); label_batches gives the fingers'.
+    that may, like the unlabeled points, take such a label from the point that holds it
+    (None: none of either; with misfit_labels None the targets are any labels);
+    label_batches gives every label (check.relabel_body; the fingers' alone without).
 
     mirror (N,) int, side (N,) int: with check.side_check, each label's left/right mirror
     (-1: none; mirror[mirror[i]] == i) and its side (+1 left, -1 right, 0 for a label
@@ -561,7 +571,8 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                 label_a, label_b = out[a], out[b]
                 out[b], out[a] = label_a, -1
                 markers[frame[b], label_a] = points[b]
-                markers[frame[b], label_b] = np.nan
+                was = label_b >= 0
+                markers[frame[b[was]], label_b[was]] = np.nan
                 again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
                 residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
                 residual[a], seen[a] = np.nan, 0
