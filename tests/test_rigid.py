@@ -8,7 +8,8 @@ import pytest
 
 from reference import shuffled_frames
 
-from romo.labeling.rigid import RigidCheck, RigidPairs, check_labels, labeled_markers, nan_median, rigid_pairs, swapped_sides
+from romo.labeling.rigid import (TAKEOVER_NEIGHBOURS, RigidCheck, RigidPairs, check_labels, labeled_markers, nan_median,
+                                 rigid_pairs, swapped_sides)
 
 
 def _nanmedian(a, axis):
@@ -248,9 +249,9 @@ def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None
         labels = out.copy()
         markers = labeled_markers(points, offsets, labels, n_labels)
     if check.relabel_held and check.relabel_within > 0 and relabel_from is not None:
-        # An unlabeled point or one holding a label of relabel_from takes a held target label
-        # on a strict fit (its own label counted missing) that beats the holder's residual
-        # by swap_gain.
+        # An unlabeled point or one holding a label of relabel_from, among the holder's
+        # nearest, takes a held target label on a strict fit (its own label counted
+        # missing) that beats the holder's residual by swap_gain.
         takeovers = []
         for t in range(T):
             frame_points = range(offsets[t], offsets[t + 1])
@@ -260,9 +261,9 @@ def _one_pass_naive(points, offsets, labels, n_labels, check, misfit_labels=None
                 r_a, n_a = residual(points[a], t, labels[a], markers)
                 if n_a < 2:
                     continue
-                for b in frame_points:
-                    if b == a or (labels[b] >= 0 and not relabel_from[labels[b]]) \
-                            or np.sum((points[a] - points[b]) ** 2) >= check.max_distance ** 2:
+                nearest = sorted(frame_points, key=lambda p: (np.sum((points[p] - points[a]) ** 2), p))
+                for b in nearest[:TAKEOVER_NEIGHBOURS + 1]:  # a itself among them
+                    if b == a or (labels[b] >= 0 and not relabel_from[labels[b]]):
                         continue
                     without = markers.copy()
                     if labels[b] >= 0:
@@ -582,6 +583,24 @@ def test_an_unlabeled_marker_takes_its_label_from_a_near_ghost_that_fits_it_too_
     assert (out[is_ghost] == 8).sum() <= 0.75 * is_ghost.sum()
     assert ((out == 8) == (truth == 8))[~is_ghost & (pred != -1)].all()  # right labels stay
     assert _one_point_per_label_and_frame(out, offsets)
+
+
+def test_frame_neighbours_match_a_sort_per_frame(rng):
+    # Frames of 0 to 12 points, so that some hold fewer than TAKEOVER_NEIGHBOURS + 1.
+    from romo.labeling.rigid import _frame_neighbours
+
+    counts = rng.integers(0, 13, size=40)
+    offsets = np.r_[0, np.cumsum(counts)]
+    points = rng.normal(scale=0.1, size=(offsets[-1], 3)).astype(np.float32)
+    frame = np.repeat(np.arange(40), counts)
+    got = _frame_neighbours(points, offsets, frame, TAKEOVER_NEIGHBOURS)
+    assert got.shape == (len(points), min(TAKEOVER_NEIGHBOURS + 1, counts.max()))
+    for p in range(len(points)):
+        t = frame[p]
+        mine = range(offsets[t], offsets[t + 1])
+        want = sorted(mine, key=lambda q: (np.sum((points[q].astype(np.float64) - points[p]) ** 2), q))
+        want = want[:TAKEOVER_NEIGHBOURS + 1]
+        np.testing.assert_array_equal(got[p][got[p] >= 0], want)
 
 
 def _sides(N=24):

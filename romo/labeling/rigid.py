@@ -34,7 +34,7 @@ them), and each labeled point can be tested against them in its own frame:
    (a thumb's label on a hand-back marker while that marker's own label is missing),
    with `fill_from_misfits` the doubtful ones of step 2, when the missing label
    halves their residual (`swap_gain`), and with `relabel_within` those holding one of
-   the labels check_labels is told may yield (the fingers', in label_batches), when
+   the labels check_labels is told may yield (every label, in label_batches), when
    they fit the missing label within that and over `relabel_partners` partners seen;
 5. again, `passes` rounds in all, each with pairs learned from the labels the round
    before left.
@@ -51,6 +51,7 @@ import numpy as np
 from romo import kernels
 
 MIN_REJECT_PARTNERS = 2  # partners seen in the frame before a label can be rejected
+TAKEOVER_NEIGHBOURS = 8  # a held label's takers: the points of its frame nearest its point
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,8 @@ class RigidCheck:
         thumb's label has a partner to check it, can move this way when it misfits.
         False: as before the nineteenth release.
     relabel_within, relabel_partners: metres and a count: the fill may also take a point
-        that holds one of check_labels' relabel_from labels (label_batches: the fingers'),
+        that holds one of check_labels' relabel_from labels (label_batches: every label,
+        or the fingers' without relabel_body),
         fits it and is not doubtful, for a missing label of misfit_labels (the body's)
         whose residual there is under relabel_within, over at least relabel_partners of
         that label's partners seen; its own label then goes missing in that frame (0: never,
@@ -335,22 +337,41 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
     return a[keep], b[keep]
 
 
-def _takeovers(points, frame, labels, markers, pairs, check, residual, seen, misfit_labels,
+def _frame_neighbours(points, offsets, frame, k) -> np.ndarray:
+    """(P, k + 1) point ids: each point's k + 1 nearest points of its frame, itself
+    included (by distance, then index: kernels.knn_positions), -1 where its frame has
+    fewer points."""
+    counts = np.diff(offsets)
+    slot = np.arange(len(points)) - offsets[frame]
+    padded = np.zeros((len(counts), max(int(counts.max(initial=0)), 1), 3), np.float32)
+    padded[frame, slot] = points
+    idx = kernels.knn_positions(padded, min(k + 1, padded.shape[1]), counts)[0][frame, slot]
+    repeated = np.zeros(idx.shape, bool)
+    repeated[:, 1:] = idx[:, 1:] == idx[:, :-1]  # frames of fewer points repeat their farthest
+    return np.where(repeated, -1, offsets[frame][:, None] + idx)
+
+
+def _takeovers(points, neighbours, frame, labels, markers, pairs, check, residual, seen, misfit_labels,
                relabel_from) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b) point ids: b, unlabeled or holding a label of relabel_from, takes a's label,
-    which is one of misfit_labels ((N,) bool; None: any), when b fits it within
-    check.relabel_within over check.relabel_partners partners seen (b's own label counted
-    missing, as it then is) and under check.swap_gain times a's residual (over
-    MIN_REJECT_PARTNERS partners seen); they lie within check.max_distance. Best gain
-    first, each point in at most one. residual, seen: _point_residuals of the labels."""
+    """(a, b) point ids: b, one of the points of a's frame nearest a (neighbours:
+    _frame_neighbours, TAKEOVER_NEIGHBOURS of them besides a),
+    unlabeled or holding a label of relabel_from, takes a's label, which is one of
+    misfit_labels ((N,) bool; None: any), when b fits it within check.relabel_within over
+    check.relabel_partners partners seen (b's own label counted missing, as it then is)
+    and under check.swap_gain times a's residual (over MIN_REJECT_PARTNERS partners
+    seen). Best gain first, each point in at most one. residual, seen:
+    _point_residuals of the labels."""
     held = labels >= 0
     target = held & (seen >= MIN_REJECT_PARTNERS)
     if misfit_labels is not None:
         target &= misfit_labels[np.maximum(labels, 0)]
     takers = ~held | relabel_from[np.maximum(labels, 0)]
-    a, b = _same_frame_pairs(np.nonzero(target)[0], np.nonzero(takers)[0], frame)
-    near = (a != b) & (np.einsum("mc,mc->m", points[a] - points[b], points[a] - points[b]) < check.max_distance ** 2)
-    a, b = a[near], b[near]
+    ids = np.nonzero(target)[0]
+    b = neighbours[ids]
+    a = np.broadcast_to(ids[:, None], b.shape)
+    keep = (b >= 0) & (b != a)
+    a, b = a[keep], b[keep]
+    a, b = a[takers[b]], b[takers[b]]
     if not len(a):
         return a, b
     missing = np.full((len(b), 3), np.nan, np.float32)
@@ -543,6 +564,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
             voted[frame[own], out[own]] = True
         return markers, rigid_pairs(markers, check, voted, voted_labels)
 
+    neighbours = None
     for _ in range(check.passes):
         markers, pairs = learned(out)
         if not pairs.valid.any():
@@ -566,7 +588,10 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                 again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
                 residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
         if check.relabel_held and check.relabel_within > 0 and relabel_from is not None:
-            a, b = _takeovers(points, frame, out, markers, pairs, check, residual, seen, misfit_labels, relabel_from)
+            if neighbours is None:  # the points do not move: one search serves every round
+                neighbours = _frame_neighbours(points, offsets, frame, TAKEOVER_NEIGHBOURS)
+            a, b = _takeovers(points, neighbours, frame, out, markers, pairs, check, residual, seen, misfit_labels,
+                              relabel_from)
             if len(a):
                 label_a, label_b = out[a], out[b]
                 out[b], out[a] = label_a, -1
