@@ -353,14 +353,13 @@ def _frame_neighbours(points, offsets, frame, k) -> np.ndarray:
 
 def _takeovers(points, neighbours, frame, labels, markers, pairs, check, residual, seen, misfit_labels,
                relabel_from) -> tuple[np.ndarray, np.ndarray]:
-    """(a, b) point ids: b, one of the points of a's frame nearest a (neighbours:
-    _frame_neighbours, TAKEOVER_NEIGHBOURS of them besides a),
-    unlabeled or holding a label of relabel_from, takes a's label, which is one of
-    misfit_labels ((N,) bool; None: any), when b fits it within check.relabel_within over
-    check.relabel_partners partners seen (b's own label counted missing, as it then is)
-    and under check.swap_gain times a's residual (over MIN_REJECT_PARTNERS partners
-    seen). Best gain first, each point in at most one. residual, seen:
-    _point_residuals of the labels."""
+    """(a, b) point ids: b, among the points of a's frame nearest a (neighbours (P, k + 1):
+    _frame_neighbours) and unlabeled or holding a label of relabel_from, takes a's label,
+    one of misfit_labels ((N,) bool; None: any), when b fits it within
+    check.relabel_within over check.relabel_partners partners seen (b's own label counted
+    missing, as it then is) and under check.swap_gain times a's residual (over
+    MIN_REJECT_PARTNERS partners seen). Best gain first, each point in at most one.
+    residual, seen: _point_residuals of the labels."""
     held = labels >= 0
     target = held & (seen >= MIN_REJECT_PARTNERS)
     if misfit_labels is not None:
@@ -370,8 +369,8 @@ def _takeovers(points, neighbours, frame, labels, markers, pairs, check, residua
     b = neighbours[ids]
     a = np.broadcast_to(ids[:, None], b.shape)
     keep = (b >= 0) & (b != a)
+    keep[keep] = takers[b[keep]]
     a, b = a[keep], b[keep]
-    a, b = a[takers[b]], b[takers[b]]
     if not len(a):
         return a, b
     missing = np.full((len(b), 3), np.nan, np.float32)
