@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from romo import kernels
 from romo.labeling.rigid import labeled_markers, nan_median
 
 
@@ -202,11 +203,9 @@ def _mend_frames(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, am
                  config: ContinuityCheck, reach: int) -> np.ndarray:
     """mend_glitches on frames whose labels it may all change (labels (P,) int64, changed in place)."""
     T = len(offsets) - 1
-    counts = np.diff(offsets)
-    frame = np.repeat(np.arange(T), counts)
+    frame = np.repeat(np.arange(T), np.diff(offsets))
     # Frames padded with NaN, for the nearest point of a frame to a prediction.
-    padded = np.full((T, max(int(counts.max(initial=0)), 1), 3), np.nan, np.float32)
-    padded[frame, np.arange(len(points)) - offsets[frame]] = points
+    padded = kernels.pad_ragged(points.astype(np.float32), offsets, np.nan)[0]
     slot_of = np.full(n_labels, -1, np.int64)  # label id -> its index in among, -1 if not checked
     slot_of[among] = np.arange(len(among))
     pred, pairs = flank_predictions(labeled_markers(points, offsets, labels, n_labels)[:, among], reach)

@@ -285,6 +285,13 @@ def _point_residuals(points, frame, labels, markers, pairs) -> tuple[np.ndarray,
     return residual, seen
 
 
+def _refresh_residuals(points, frame, labels, markers, pairs, residual, seen, changed_frames) -> None:
+    """residual, seen (P,) (_point_residuals) of the labeled points of changed_frames
+    recomputed in place: only the frames where labels moved have new residuals."""
+    again = np.nonzero(np.isin(frame, changed_frames) & (labels >= 0))[0]
+    residual[again], seen[again] = _median_residuals(points[again], frame[again], labels[again], markers, pairs)
+
+
 def _same_frame_pairs(first: np.ndarray, second: np.ndarray, frame: np.ndarray,
                       later_only: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Every pair (a, b) of a in the sorted point ids `first` and b in the sorted
@@ -328,10 +335,15 @@ def _exchanges(points, frame, labels, markers, pairs, check, residual, seen) -> 
     before = residual[a] + np.where(swap, residual[b], 0)
     after = ra + rb
     ok = np.isfinite(after) & (after < check.swap_gain * before)
-    a, b, gain = a[ok], b[ok], (before - after)[ok]
-    taken = np.zeros(len(labels), bool)
+    return _best_first(a[ok], b[ok], (before - after)[ok], len(labels))
+
+
+def _best_first(a: np.ndarray, b: np.ndarray, gain: np.ndarray, n_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """The candidate pairs (a, b) of point ids (M,) kept in order of falling gain (M,),
+    ties in their order, each point in at most one of those kept."""
+    taken = np.zeros(n_points, bool)
     keep = np.zeros(len(a), bool)
-    for i in np.argsort(-gain, kind="stable"):  # few: the doubtful points of a frame
+    for i in np.argsort(-gain, kind="stable"):  # few: a frame's doubtful points or strict fits
         if not taken[a[i]] and not taken[b[i]]:
             taken[a[i]] = taken[b[i]] = keep[i] = True
     return a[keep], b[keep]
@@ -341,10 +353,8 @@ def _frame_neighbours(points, offsets, frame, k) -> np.ndarray:
     """(P, k + 1) point ids: each point's k + 1 nearest points of its frame, itself
     included (by distance, then index: kernels.knn_positions), -1 where its frame has
     fewer points."""
-    counts = np.diff(offsets)
+    padded, counts = kernels.pad_ragged(points, offsets)
     slot = np.arange(len(points)) - offsets[frame]
-    padded = np.zeros((len(counts), max(int(counts.max(initial=0)), 1), 3), np.float32)
-    padded[frame, slot] = points
     idx = kernels.knn_positions(padded, min(k + 1, padded.shape[1]), counts)[0][frame, slot]
     repeated = np.zeros(idx.shape, bool)
     repeated[:, 1:] = idx[:, 1:] == idx[:, :-1]  # frames of fewer points repeat their farthest
@@ -376,13 +386,7 @@ def _takeovers(points, neighbours, frame, labels, markers, pairs, check, residua
     missing = np.full((len(b), 3), np.nan, np.float32)
     fit, n_seen = _median_residuals(points[b], frame[b], labels[a], markers, pairs, (labels[b], missing))
     ok = (n_seen >= check.relabel_partners) & (fit < check.relabel_within) & (fit < check.swap_gain * residual[a])
-    a, b, gain = a[ok], b[ok], (residual[a] - fit)[ok]
-    taken = np.zeros(len(labels), bool)
-    keep = np.zeros(len(a), bool)
-    for i in np.argsort(-gain, kind="stable"):  # few: a strict fit is rare
-        if not taken[a[i]] and not taken[b[i]]:
-            taken[a[i]] = taken[b[i]] = keep[i] = True
-    return a[keep], b[keep]
+    return _best_first(a[ok], b[ok], (residual[a] - fit)[ok], len(labels))
 
 
 def _fills(points, offsets, frame, labels, markers, pairs, check, residual, seen,
@@ -583,9 +587,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                 markers[frame[b], label_a] = points[b]
                 swapped = label_b >= 0  # the others were moves: a is free now
                 markers[frame[a][swapped], label_b[swapped]] = points[a][swapped]
-                # Only the frames of the exchanges have new residuals.
-                again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
-                residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
+                _refresh_residuals(points, frame, out, markers, pairs, residual, seen, frame[a])
         if check.relabel_held and check.relabel_within > 0 and relabel_from is not None:
             if neighbours is None:  # the points do not move: one search serves every round
                 neighbours = _frame_neighbours(points, offsets, frame, TAKEOVER_NEIGHBOURS)
@@ -597,9 +599,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                 markers[frame[b], label_a] = points[b]
                 was = label_b >= 0
                 markers[frame[b[was]], label_b[was]] = np.nan
-                again = np.nonzero(np.isin(frame, frame[a]) & (out >= 0))[0]
-                residual[again], seen[again] = _median_residuals(points[again], frame[again], out[again], markers, pairs)
-                residual[a], seen[a] = np.nan, 0
+                _refresh_residuals(points, frame, out, markers, pairs, residual, seen, frame[a])
         drop = (out >= 0) & (seen >= MIN_REJECT_PARTNERS) & (residual > check.reject)  # moved ones are free
         markers[frame[drop], out[drop]] = np.nan
         out[drop] = -1
