@@ -1155,6 +1155,40 @@ def test_the_rigid_check_is_told_which_labels_yield_to_strict_fits(rng, monkeypa
     assert seen == [(None, None)]
 
 
+def test_the_rigid_check_learns_lone_labels_from_the_sure_votes(rng, monkeypatch):
+    """label_batches gives check_labels, as sure_votes, each point's own vote where its best
+    confidence is at least RigidCheck.sure_pairs (-1 elsewhere), and none with sure_pairs 0."""
+    from romo.labeling import pipeline
+    from romo.labeling.rigid import RigidCheck
+
+    take = still_take(frames=30)
+    names, parts = default_template().layout.names, default_template().layout.parts
+    # Rows whose true label takes a share u in [0.3, 1) of the mass: best confidences on both sides of each level.
+    share = rng.uniform(0.3, 1.0, len(take.labels))[:, None]
+    truth = np.eye(len(names) + 1, dtype=np.float32)[take.labels]  # a ghost's (-1) row: the dustbin's
+    conf = ((1 - share) * _leaning_confidences(take.labels, len(names), rng) + share * truth).astype(np.float32)
+    seen = []
+    real_check = pipeline.check_labels
+
+    def check(points, offsets, labels, n_labels, config, votes, *rest):
+        seen.append((votes, rest[-1]))
+        return real_check(points, offsets, labels, n_labels, config, votes, *rest)
+
+    monkeypatch.setattr(pipeline, "check_labels", check)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    feats = np.ones((len(conf), 4), np.float32)
+    best = conf[:, :-1].max(1)
+    for level in (0.6, 0.75, 0.9):
+        seen.clear()
+        pipeline.labels_from_confidences(raw, conf, feats, names, LabelConfig(rigid=RigidCheck(sure_pairs=level)), parts)
+        votes, sure_votes = seen[0]
+        np.testing.assert_array_equal(sure_votes, np.where(best >= level, votes, -1))
+        assert 0 < (sure_votes >= 0).sum() < (votes >= 0).sum()  # the level parts the votes
+    seen.clear()
+    pipeline.labels_from_confidences(raw, conf, feats, names, LabelConfig(rigid=RigidCheck(sure_pairs=0.0)), parts)
+    assert seen[0][1] is None
+
+
 def test_the_continuity_check_runs_before_and_after_the_rigid_check(rng, monkeypatch):
     """label_batches runs mend_glitches on every label before the rigid check, without
     take_unpredicted, and after it with the configuration as given; before_rigid False

@@ -30,8 +30,9 @@ def test_nan_median_matches_numpy(rng, dtype, axis):
     np.testing.assert_allclose(got, want, rtol=1e-6 if dtype == np.float32 else 1e-12)
 
 
-def rigid_pairs_naive(markers, check, voted=None, voted_labels=None):
-    """Label by label and pair by pair, with np.nanmedian."""
+def rigid_pairs_naive(markers, check, voted=None, voted_labels=None, sure=None):
+    """Label by label and pair by pair, with np.median; with sure (T, N) bool, a label of
+    voted_labels left without a partner tries again on all the frames where both are sure."""
     T, N, _ = markers.shape
     step = max(1, -(-T // check.sample_frames))
     sample = markers[::step].astype(np.float64)
@@ -56,6 +57,19 @@ def rigid_pairs_naive(markers, check, voted=None, voted_labels=None):
                 outside = np.inf
             if rest < check.max_distance and spread < check.max_spread and outside <= check.max_outside:
                 cands.append((spread, j, rest))
+        if not cands and sure is not None and voted_labels is not None and voted_labels[i] and check.sure_pairs > 0 \
+                and sure[:, i].sum() >= check.min_frames:
+            for j in range(N):
+                both = sure[:, i] & sure[:, j]
+                d = np.linalg.norm(markers[both, i].astype(np.float64) - markers[both, j], axis=1)
+                d = d[np.isfinite(d)]
+                if j == i or len(d) < check.min_frames:
+                    continue
+                rest = np.median(d)
+                spread = np.median(np.abs(d - rest))
+                if rest < check.max_distance and spread < check.max_spread \
+                        and np.mean(np.abs(d - rest) > check.reject) <= check.max_outside:
+                    cands.append((spread, j, rest))
         rows.append(sorted(cands)[: check.partners])
     return rows
 
@@ -147,6 +161,85 @@ def test_rigid_pairs_with_votes_match_the_naive_loops(rng):
     assert not pairs.valid[2].any() and not pairs.valid[6].any()
     want = rigid_pairs_naive(markers, strict, voted, np.ones(16, bool))
     assert [int(v.sum()) for v in pairs.valid] == [len(row) for row in want]
+
+
+def _seldom_seen(rng, T=150, label=2, seen=45, ghost=50, off=0.03):
+    """A rigid take (_rigid_take) whose marker `label` is seen in `seen` frames only, and in
+    `ghost` of the others a point `off` metres from its place (a new direction each frame)
+    holds its label: markers (T, N, 3) as labeled, the true ones, and the frames of each kind."""
+    truth = _rigid_take(rng, T=T)
+    order = rng.permutation(T)
+    true_frames, ghost_frames = np.sort(order[:seen]), np.sort(order[seen:seen + ghost])
+    labeled = truth.copy()
+    hidden = np.setdiff1d(np.arange(T), true_frames)
+    labeled[hidden, label] = np.nan
+    way = rng.normal(size=(ghost, 3))
+    labeled[ghost_frames, label] = truth[ghost_frames, label] + off * way / np.linalg.norm(way, axis=1, keepdims=True)
+    return labeled, truth, true_frames, ghost_frames
+
+
+def test_rigid_pairs_with_sure_votes_match_the_naive_loops(rng):
+    # Label 2 is seen in 45 of 150 frames and held by a ghost 3 cm off in 50 more: too
+    # few sampled frames, and bent pairs over all of them. Its sure frames are the true ones.
+    markers, _, true_frames, ghost_frames = _seldom_seen(rng)
+    markers[rng.random(markers.shape[:2]) < 0.05] = np.nan
+    voted = np.isfinite(markers[..., 0])  # the ghost votes for the label it holds, as the networks' ghosts mostly do
+    sure = voted.copy()
+    sure[ghost_frames, 2] = False
+    sure[rng.random(sure.shape) < 0.1] = False
+    every = np.ones(16, bool)
+    for check in (RigidCheck(partners=3, min_frames=20, sample_frames=50), RigidCheck(partners=4, min_frames=25),
+                  RigidCheck(partners=3, min_frames=20, sample_frames=50, max_spread=0.002)):
+        plain = rigid_pairs(markers, check, voted, every)
+        assert not plain.valid[2].any()
+        for voted_labels in (every, np.arange(16) != 2):
+            pairs = rigid_pairs(markers, check, voted, voted_labels, sure)
+            want = rigid_pairs_naive(markers, check, voted, voted_labels, sure)
+            for i, row in enumerate(want):
+                k = len(row)
+                assert pairs.valid[i].sum() == k and pairs.valid[i, :k].all()
+                np.testing.assert_array_equal(pairs.partners[i, :k], [j for _, j, _ in row])
+                np.testing.assert_allclose(pairs.rest[i, :k], [r for _, _, r in row], rtol=1e-5)
+            # Only label 2 is learned again, and only when it is a voted label; its
+            # partners are its segment's markers (0-3).
+            np.testing.assert_array_equal(pairs.valid[np.arange(16) != 2], plain.valid[np.arange(16) != 2])
+            assert pairs.valid[2].any() == bool(voted_labels[2])
+            assert set(pairs.partners[2][pairs.valid[2]]) <= {0, 1, 3}
+        off = dataclasses.replace(check, sure_pairs=0.0)
+        np.testing.assert_array_equal(rigid_pairs(markers, off, voted, every, sure).valid, plain.valid)
+    # Too few sure frames: nothing is learned again.
+    few = sure.copy()
+    few[true_frames[15:], 2] = False
+    assert not rigid_pairs(markers, RigidCheck(min_frames=20, sample_frames=50), voted, every, few).valid[2].any()
+    with pytest.raises(ValueError, match="sure"):
+        rigid_pairs(markers, RigidCheck(), voted, every, sure[:-1])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_ghost_holding_a_seldom_seen_label_is_rejected_once_sure_votes_give_its_pairs(seed):
+    # Marker 2 is seen in 45 of 150 frames; a ghost 6 cm off its place holds its label in
+    # 50 others and votes for it too, but never surely. The sampled frames leave label 2
+    # without pairs, so nothing checks the ghost; its sure frames give them back.
+    rng = np.random.default_rng(seed)
+    labeled, _, _, ghost_frames = _seldom_seen(rng, off=0.06)
+    points, offsets, pred = _cloud(labeled, rng, drop=0.0)
+    points, offsets, pred = _kept(points, offsets, pred, np.isfinite(points[:, 0]))  # the hidden marker's NaN rows out
+    frame = np.repeat(np.arange(150), np.diff(offsets))
+    on_ghost = (pred == 2) & np.isin(frame, ghost_frames)
+    votes = pred.copy()
+    sure_votes = np.where(on_ghost, -1, votes)
+    every = np.ones(16, bool)
+    check = RigidCheck(sample_frames=50)
+    out = check_labels(points, offsets, pred, 16, check, votes, every, sure_votes=sure_votes)
+    # Distances only: a ghost off across its partners' directions fits them within
+    # `reject` (measured: 62-78 % of the ghost's labels dropped on these seeds).
+    assert (out[on_ghost] == -1).mean() >= 0.5
+    np.testing.assert_array_equal(out[~on_ghost], pred[~on_ghost])  # the right labels stay
+    for off in (dict(check=dataclasses.replace(check, sure_pairs=0.0), sure_votes=sure_votes), dict(check=check)):
+        kept = check_labels(points, offsets, pred, 16, votes=votes, voted_labels=every, **off)
+        np.testing.assert_array_equal(kept, pred)
+    # A ghost voted surely is counted in the pairs: they bend again and nothing is learned.
+    np.testing.assert_array_equal(check_labels(points, offsets, pred, 16, check, votes, every, sure_votes=votes), pred)
 
 
 def test_votes_let_the_check_mend_a_long_swap_of_two_crossing_markers(rng):
@@ -747,6 +840,10 @@ def test_check_labels_rejects_bad_input(rng):
         check_labels(pts, off, lab, 2, votes=lab.astype(np.float32), voted_labels=np.ones(2, bool))
     with pytest.raises(ValueError, match="voted_labels"):
         check_labels(pts, off, lab, 2, votes=lab, voted_labels=np.ones(3, bool))
+    with pytest.raises(ValueError, match="sure_votes"):
+        check_labels(pts, off, lab, 2, votes=lab, voted_labels=np.ones(2, bool), sure_votes=lab[:3])
+    with pytest.raises(ValueError, match="sure_votes"):
+        check_labels(pts, off, lab, 2, votes=lab, voted_labels=np.ones(2, bool), sure_votes=lab.astype(np.float64))
     with pytest.raises(ValueError, match=r"misfit_labels must be \(2,\) bool"):
         check_labels(pts, off, lab, 2, misfit_labels=np.ones(3, bool))
     with pytest.raises(ValueError, match=r"relabel_from must be \(2,\) bool"):
@@ -765,7 +862,8 @@ def test_check_labels_rejects_bad_input(rng):
                 dict(max_outside_unvoted=1.5), dict(use_votes=1), dict(fill_from_unchecked=None),
                 dict(fill_partners=0), dict(fill_partners=1.5), dict(fill_from_misfits=None),
                 dict(relabel_within=-0.001), dict(relabel_within=float("nan")), dict(relabel_partners=0),
-                dict(relabel_partners=2.0), dict(side_check=1)):
+                dict(relabel_partners=2.0), dict(side_check=1), dict(sure_pairs=-0.1), dict(sure_pairs=1.5),
+                dict(sure_pairs=float("nan"))):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 
@@ -786,6 +884,11 @@ def test_on_real_captures_right_labels_stay_and_wrong_ones_are_mended(shared_dat
     # measured 0.10 % and 0.12 %.
     every = np.ones(N, bool)
     assert (check_labels(points, offsets, truth, N, relabel_from=every) != truth).mean() < 0.002
+    # Every label voted, surely: the labels no rigid pair holds (RHAND; RAC too in one
+    # capture) bend with everything on all frames as well, so the sure votes change nothing.
+    with_votes = check_labels(points, offsets, truth, N, votes=truth, voted_labels=every)
+    np.testing.assert_array_equal(check_labels(points, offsets, truth, N, votes=truth, voted_labels=every,
+                                               sure_votes=truth), with_votes)
     # In every tenth frame two labels swapped, in every tenth another one missed.
     rng = np.random.default_rng(1)
     wrong = truth.copy()

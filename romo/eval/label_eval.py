@@ -55,7 +55,10 @@ ABLATIONS = {
     "rigid check: strict fits move finger labels only": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_body=False)),
     "rigid check as in the twenty-second release": dataclasses.replace(
-        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False, relabel_body=False)),
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False, relabel_body=False,
+                                                           sure_pairs=0.0)),
+    "rigid check: no pairs learned from sure votes": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, sure_pairs=0.0)),
     "rigid check without the side check": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, side_check=False)),
     "without the continuity check": dataclasses.replace(_FULL, continuity=None),

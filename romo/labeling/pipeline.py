@@ -948,7 +948,8 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
     rigid check (config.rigid, romo.labeling.rigid.check_labels; given parts and with
     config.rigid.use_votes, with each point's own vote and the body's labels as
     voted_labels; the body's labels as misfit_labels, and as relabel_from every label with
-    config.rigid.relabel_body, else the fingers'), with the continuity check (config.continuity,
+    config.rigid.relabel_body, else the fingers'; with config.rigid.sure_pairs, the votes
+    of at least that confidence as sure_votes), with the continuity check (config.continuity,
     romo.labeling.continuity.mend_glitches, every label) before and after it. Between
     batches only the tracklet ids (P,), each point's TOP_K most confident labels with their
     confidences and its dustbin confidence are kept, with the sums of the open
@@ -1052,8 +1053,11 @@ def label_batches(raw: RawTake, batches, names, config: LabelConfig, parts: np.n
             if parts is not None:
                 yielding = np.ones(N, bool) if config.rigid.relabel_body else np.asarray(parts) > 0
             mirror, side = mirror_labels(names, body_labels)
+            sure_votes = None
+            if votes is not None and config.rigid.sure_pairs > 0:
+                sure_votes = np.where(top_conf.max(1) >= config.rigid.sure_pairs, votes, -1)
             labels = check_labels(raw.points, off, labels, N, config.rigid, votes, voted_labels, body_labels,
-                                  yielding, mirror, side)
+                                  yielding, mirror, side, sure_votes)
         if config.continuity is not None:
             labels = mend_glitches(raw.points, off, labels, np.arange(N), config.continuity, raw.rate)
     markers = labeled_markers(raw.points, off, labels, N)

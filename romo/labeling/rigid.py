@@ -11,7 +11,9 @@ them), and each labeled point can be tested against them in its own frame:
    distance under max_distance, seen together in min_frames sampled frames, off
    their median by more than `reject` in at most max_outside of them, counted for
    pairs of the body's labels only in the frames where both points hold the label
-   they vote for themselves: see check_labels); a
+   they vote for themselves: see check_labels; with `sure_pairs`, a body label left
+   without any partner so learns them again from every frame where both points hold a
+   sure vote of their label); a
    labeled point's residual is the median of | |p - p_j| - d_j | over its label's
    partners j seen in its frame; with `side_check` and the labels' mirrors given, a
    left/right pair of labels whose points both lie on each other's side of the body
@@ -125,6 +127,15 @@ class RigidCheck:
         twenty-first release.
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
+    sure_pairs: a confidence in (0, 1] (0: off): a label of check_labels' voted_labels (the
+        body's, in label_batches) that the sampled frames leave without any rigid partner
+        learns its pairs again, under the same tests, from every frame (not a sample) where
+        its point and the partner's hold a sure vote of their labels (check_labels'
+        sure_votes: label_batches gives the votes of at least this confidence). A marker
+        hidden in most of a take (a waist marker seen in 51 of 600 frames on a
+        training-split take) is seen in too few sampled frames to be checked, and a ghost
+        holding its label in as many more frames (2-3 cm off its place) bent every pair;
+        the ghost seldom votes surely. False as before the twenty-fourth release.
 
     Defaults chosen on 16 training-split takes, max_outside on the labeled real captures
     (docs/labeling.md)."""
@@ -151,6 +162,7 @@ class RigidCheck:
     relabel_held: bool = True
     relabel_body: bool = True
     passes: int = 3
+    sure_pairs: float = 0.75
 
     def __post_init__(self):
         checks = {
@@ -182,6 +194,7 @@ class RigidCheck:
             "relabel_within": (self.relabel_within, ">= 0 metres", 0 <= self.relabel_within < np.inf),
             "relabel_partners": (self.relabel_partners, "an int >= 1",
                                  isinstance(self.relabel_partners, (int, np.integer)) and self.relabel_partners >= 1),
+            "sure_pairs": (self.sure_pairs, "in [0, 1]", 0 <= self.sure_pairs <= 1),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -231,15 +244,19 @@ def _outside_share(dist: np.ndarray, rest: np.ndarray, reject: float) -> np.ndar
 
 
 def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None = None,
-                voted_labels: np.ndarray | None = None) -> RigidPairs:
+                voted_labels: np.ndarray | None = None, sure: np.ndarray | None = None) -> RigidPairs:
     """Each label's most rigid partners from the labeled markers (T, N, 3) (NaN: not
     seen), over at most check.sample_frames evenly spaced frames. voted (T, N) bool: the
     markers whose point votes for its label itself (check_labels); for a pair of labels
     both in voted_labels (N,) bool, max_outside is tested on the frames where both are,
-    and max_outside_unvoted on every frame."""
+    and max_outside_unvoted on every frame. sure (T, N) bool: the markers whose point
+    votes for its label surely; with check.sure_pairs, a label of voted_labels left
+    without a partner tries again on every frame where it and the partner are sure
+    (_sure_pairs)."""
     T, N, _ = markers.shape
-    if voted is not None and np.shape(voted) != (T, N):
-        raise ValueError(f"rigid_pairs: voted must be ({T}, {N}) bool like the markers, got shape {np.shape(voted)}")
+    for name, given in (("voted", voted), ("sure", sure)):
+        if given is not None and np.shape(given) != (T, N):
+            raise ValueError(f"rigid_pairs: {name} must be ({T}, {N}) bool like the markers, got shape {np.shape(given)}")
     step = max(1, -(-T // check.sample_frames))
     sample = markers[::step]
     diff = sample[:, :, None] - sample[:, None]
@@ -256,10 +273,36 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None
         outside = np.where(mine[:, None] & mine[None], on_votes, outside)
     rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
              & (outside <= check.max_outside) & ~np.eye(N, dtype=bool))
+    if sure is not None and voted_labels is not None and check.sure_pairs > 0:
+        for i in np.nonzero(np.asarray(voted_labels, bool) & ~rigid.any(1))[0]:
+            again = _sure_pairs(markers, np.asarray(sure, bool), i, check)
+            if again is not None:
+                rigid[i], spread[i], rest[i] = again
     K = min(check.partners, max(N - 1, 1))
     partners = np.argsort(np.where(rigid, spread, np.inf), 1, kind="stable")[:, :K]
     return RigidPairs(partners.astype(np.int64), np.take_along_axis(rest, partners, 1).astype(np.float32),
                       np.take_along_axis(rigid, partners, 1))
+
+
+def _sure_pairs(markers: np.ndarray, sure: np.ndarray, i: int, check: RigidCheck):
+    """Label i's row of rigid_pairs' tests (rigid (N,) bool, spread (N,), rest (N,) metres)
+    over every frame where both markers (T, N, 3) are sure (T, N) bool: a label seen in
+    too few sampled frames, or bent by a ghost that held it, measured on its sure frames.
+    None when label i is sure in fewer than check.min_frames frames."""
+    frames = np.nonzero(sure[:, i])[0]
+    N = markers.shape[1]
+    if len(frames) < check.min_frames:
+        return None
+    partner = np.where(sure[frames, :, None], markers[frames], np.nan)
+    dist = np.linalg.norm(partner - markers[frames, i][:, None], axis=-1)  # (F, N), NaN where either is not sure
+    count = np.isfinite(dist).sum(0)
+    rest = nan_median(dist, 0)
+    spread = nan_median(np.abs(dist - rest), 0)
+    with np.errstate(invalid="ignore"):
+        outside = (np.abs(dist - rest) > check.reject).sum(0) / np.maximum(count, 1)
+    rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
+             & (outside <= check.max_outside) & (np.arange(N) != i))
+    return rigid, spread, rest
 
 
 def _median_residuals(x: np.ndarray, frames: np.ndarray, labels: np.ndarray, markers: np.ndarray,
@@ -486,7 +529,7 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
                  check: RigidCheck = RigidCheck(), votes: np.ndarray | None = None,
                  voted_labels: np.ndarray | None = None, misfit_labels: np.ndarray | None = None,
                  relabel_from: np.ndarray | None = None, mirror: np.ndarray | None = None,
-                 side: np.ndarray | None = None) -> np.ndarray:
+                 side: np.ndarray | None = None, sure_votes: np.ndarray | None = None) -> np.ndarray:
     """The labels (P,) int32 after the rigid check (module docstring): doubtful labels
     exchanged, rejected points -1, free points that fit a missing label given it; still
     at most one point per label and frame. points (P, 3) metres,
@@ -518,7 +561,12 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
     mirror (N,) int, side (N,) int: with check.side_check, each label's left/right mirror
     (-1: none; mirror[mirror[i]] == i) and its side (+1 left, -1 right, 0 for a label
     without a mirror), for swapped_sides; both or neither (pipeline.mirror_labels makes
-    them from the names)."""
+    them from the names).
+
+    sure_votes (P,) int: with check.sure_pairs and voted_labels, each point's own vote where
+    it is sure (-1 elsewhere; label_batches: the votes of at least check.sure_pairs
+    confidence), from which the voted labels left without a partner learn their pairs
+    again (rigid_pairs)."""
     points = np.asarray(points, np.float32)
     labels = np.asarray(labels)
     offsets = np.asarray(offsets, np.int64)
@@ -532,6 +580,11 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         votes = np.asarray(votes)
         if votes.shape != labels.shape or votes.dtype.kind not in "iu":
             raise ValueError(f"check_labels: votes must be ({len(labels)},) integers, got shape {votes.shape} {votes.dtype}")
+    if sure_votes is not None:
+        sure_votes = np.asarray(sure_votes)
+        if sure_votes.shape != labels.shape or sure_votes.dtype.kind not in "iu":
+            raise ValueError(f"check_labels: sure_votes must be ({len(labels)},) integers, "
+                             f"got shape {sure_votes.shape} {sure_votes.dtype}")
     for name, given in (("voted_labels", voted_labels), ("misfit_labels", misfit_labels), ("relabel_from", relabel_from)):
         if given is not None and np.shape(given) != (n_labels,):
             raise ValueError(f"check_labels: {name} must be ({n_labels},) bool, got shape {np.shape(given)}")
@@ -558,14 +611,19 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
         return out
     frame = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets))
 
+    def holding_their_vote(out, given):
+        """(T, N) bool: the labels whose point holds its vote in `given` (P,), or None."""
+        if given is None or voted_labels is None:
+            return None
+        mask = np.zeros((len(offsets) - 1, n_labels), bool)
+        own = (out >= 0) & (out == given)
+        mask[frame[own], out[own]] = True
+        return mask
+
     def learned(out):
         markers = labeled_markers(points, offsets, out, n_labels)
-        voted = None
-        if votes is not None and voted_labels is not None:
-            voted = np.zeros(markers.shape[:2], bool)
-            own = (out >= 0) & (out == votes)
-            voted[frame[own], out[own]] = True
-        return markers, rigid_pairs(markers, check, voted, voted_labels)
+        sure = holding_their_vote(out, sure_votes) if check.sure_pairs > 0 else None
+        return markers, rigid_pairs(markers, check, holding_their_vote(out, votes), voted_labels, sure)
 
     neighbours = None
     for _ in range(check.passes):
