@@ -32,7 +32,8 @@ def test_nan_median_matches_numpy(rng, dtype, axis):
 
 def rigid_pairs_naive(markers, check, voted=None, voted_labels=None, sure=None):
     """Label by label and pair by pair, with np.median; with sure (T, N) bool, a label of
-    voted_labels left without a partner tries again on all the frames where both are sure."""
+    voted_labels left with fewer than check.sure_partners partners tries again on all the
+    frames where both are sure, and keeps what it finds there when that is more."""
     T, N, _ = markers.shape
     step = max(1, -(-T // check.sample_frames))
     sample = markers[::step].astype(np.float64)
@@ -57,8 +58,9 @@ def rigid_pairs_naive(markers, check, voted=None, voted_labels=None, sure=None):
                 outside = np.inf
             if rest < check.max_distance and spread < check.max_spread and outside <= check.max_outside:
                 cands.append((spread, j, rest))
-        if not cands and sure is not None and voted_labels is not None and voted_labels[i] and check.sure_pairs > 0 \
-                and sure[:, i].sum() >= check.min_frames:
+        if len(cands) < check.sure_partners and sure is not None and voted_labels is not None and voted_labels[i] \
+                and check.sure_pairs > 0 and sure[:, i].sum() >= check.min_frames:
+            sampled, cands = cands, []
             for j in range(N):
                 both = sure[:, i] & sure[:, j]
                 d = np.linalg.norm(markers[both, i].astype(np.float64) - markers[both, j], axis=1)
@@ -70,6 +72,8 @@ def rigid_pairs_naive(markers, check, voted=None, voted_labels=None, sure=None):
                 if rest < check.max_distance and spread < check.max_spread \
                         and np.mean(np.abs(d - rest) > check.reject) <= check.max_outside:
                     cands.append((spread, j, rest))
+            if len(cands) <= len(sampled):
+                cands = sampled
         rows.append(sorted(cands)[: check.partners])
     return rows
 
@@ -188,8 +192,17 @@ def test_rigid_pairs_with_sure_votes_match_the_naive_loops(rng):
     sure[ghost_frames, 2] = False
     sure[rng.random(sure.shape) < 0.1] = False
     every = np.ones(16, bool)
-    for check in (RigidCheck(partners=3, min_frames=20, sample_frames=50), RigidCheck(partners=4, min_frames=25),
-                  RigidCheck(partners=3, min_frames=20, sample_frames=50, max_spread=0.002)):
+    # Markers 6 and 7 moved together, 5 cm off their segment, in 30 frames where they are
+    # unsure (every third frame, as the sample of 50 frames falls): there each keeps the
+    # other as a partner and loses some of the rest, which its sure frames give back.
+    moved = np.arange(0, 90, 3)
+    markers[moved[:, None], [6, 7]] += np.float32([0.05, 0.0, 0.0])
+    sure[moved[:, None], [6, 7]] = False
+    for check in (RigidCheck(partners=3, min_frames=20, sample_frames=50, sure_partners=1),
+                  RigidCheck(partners=4, min_frames=25, sure_partners=1),
+                  RigidCheck(partners=3, min_frames=20, sample_frames=50, max_spread=0.002, sure_partners=1),
+                  RigidCheck(partners=3, min_frames=20, sample_frames=50), RigidCheck(partners=4, min_frames=25),
+                  RigidCheck(partners=2, min_frames=20, sample_frames=50, sure_partners=3)):
         plain = rigid_pairs(markers, check, voted, every)
         assert not plain.valid[2].any()
         for voted_labels in (every, np.arange(16) != 2):
@@ -200,11 +213,15 @@ def test_rigid_pairs_with_sure_votes_match_the_naive_loops(rng):
                 assert pairs.valid[i].sum() == k and pairs.valid[i, :k].all()
                 np.testing.assert_array_equal(pairs.partners[i, :k], [j for _, j, _ in row])
                 np.testing.assert_allclose(pairs.rest[i, :k], [r for _, _, r in row], rtol=1e-5)
-            # Only label 2 is learned again, and only when it is a voted label; its
-            # partners are its segment's markers (0-3).
-            np.testing.assert_array_equal(pairs.valid[np.arange(16) != 2], plain.valid[np.arange(16) != 2])
+            # Label 2 is learned again only when it is a voted label; its partners are
+            # its segment's markers (0-3); with sure_partners 1 no other label changes.
             assert pairs.valid[2].any() == bool(voted_labels[2])
             assert set(pairs.partners[2][pairs.valid[2]]) <= {0, 1, 3}
+            if check.sure_partners == 1:
+                np.testing.assert_array_equal(pairs.valid[np.arange(16) != 2], plain.valid[np.arange(16) != 2])
+            else:  # never fewer partners than the sampled frames gave; 6 or 7 gains some
+                assert (pairs.valid.sum(1) >= plain.valid.sum(1)).all()
+                assert pairs.valid[[6, 7]].sum() > plain.valid[[6, 7]].sum()
         off = dataclasses.replace(check, sure_pairs=0.0)
         np.testing.assert_array_equal(rigid_pairs(markers, off, voted, every, sure).valid, plain.valid)
     # Too few sure frames: nothing is learned again.
@@ -863,7 +880,7 @@ def test_check_labels_rejects_bad_input(rng):
                 dict(fill_partners=0), dict(fill_partners=1.5), dict(fill_from_misfits=None),
                 dict(relabel_within=-0.001), dict(relabel_within=float("nan")), dict(relabel_partners=0),
                 dict(relabel_partners=2.0), dict(side_check=1), dict(sure_pairs=-0.1), dict(sure_pairs=1.5),
-                dict(sure_pairs=float("nan"))):
+                dict(sure_pairs=float("nan")), dict(sure_partners=0), dict(sure_partners=1.5)):
         with pytest.raises(ValueError, match="RigidCheck"):
             RigidCheck(**bad)
 

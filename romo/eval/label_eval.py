@@ -57,6 +57,8 @@ ABLATIONS = {
     "rigid check as in the twenty-second release": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False, relabel_body=False,
                                                            sure_pairs=0.0)),
+    "rigid check: sure-vote pairs below 4 partners": dataclasses.replace(
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, sure_partners=4)),
     "rigid check: no pairs learned from sure votes": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, sure_pairs=0.0)),
     "rigid check without the side check": dataclasses.replace(

@@ -12,8 +12,8 @@ them), and each labeled point can be tested against them in its own frame:
    their median by more than `reject` in at most max_outside of them, counted for
    pairs of the body's labels only in the frames where both points hold the label
    they vote for themselves: see check_labels; with `sure_pairs`, a body label left
-   without any partner so learns them again from every frame where both points hold a
-   sure vote of their label); a
+   with fewer than `sure_partners` partners so learns them again from every frame where
+   both points hold a sure vote of their label, and keeps those when they are more); a
    labeled point's residual is the median of | |p - p_j| - d_j | over its label's
    partners j seen in its frame; with `side_check` and the labels' mirrors given, a
    left/right pair of labels whose points both lie on each other's side of the body
@@ -128,14 +128,19 @@ class RigidCheck:
     passes: rounds of pairs, swaps, reject and fill; each round learns its pairs from the labels
         the round before left (the filled ones widen what the next round sees).
     sure_pairs: a confidence in (0, 1] (0: off): a label of check_labels' voted_labels (the
-        body's, in label_batches) that the sampled frames leave without any rigid partner
-        learns its pairs again, under the same tests, from every frame (not a sample) where
-        its point and the partner's hold a sure vote of their labels (check_labels'
-        sure_votes: label_batches gives the votes of at least this confidence). A marker
-        hidden in most of a take (a waist marker seen in 51 of 600 frames on a
-        training-split take) is seen in too few sampled frames to be checked, and a ghost
-        holding its label in as many more frames (2-3 cm off its place) bent every pair;
-        the ghost seldom votes surely. False as before the twenty-fourth release.
+        body's, in label_batches) that the sampled frames leave with fewer than
+        sure_partners rigid partners learns its pairs again, under the same tests, from
+        every frame (not a sample) where its point and the partner's hold a sure vote of
+        their labels (check_labels' sure_votes: label_batches gives the votes of at least
+        this confidence), and keeps those when they are more. A marker hidden in most of a
+        take (a waist marker seen in 51 of 600 frames on a training-split take) is seen in
+        too few sampled frames to be checked, and a ghost holding its label in as many
+        more frames (2-3 cm off its place) bent every pair; the ghost seldom votes surely.
+        0: as before the twenty-fourth release.
+    sure_partners: see sure_pairs. 1, the default: only the labels without any partner;
+        4 (relabel_partners: a label with fewer partners is one no strict fit can check)
+        was ahead on the pooled training-split takes but behind on some of their sets
+        (docs/labeling.md).
 
     Defaults chosen on 16 training-split takes, max_outside on the labeled real captures
     (docs/labeling.md)."""
@@ -163,6 +168,7 @@ class RigidCheck:
     relabel_body: bool = True
     passes: int = 3
     sure_pairs: float = 0.75
+    sure_partners: int = 1
 
     def __post_init__(self):
         checks = {
@@ -195,6 +201,8 @@ class RigidCheck:
             "relabel_partners": (self.relabel_partners, "an int >= 1",
                                  isinstance(self.relabel_partners, (int, np.integer)) and self.relabel_partners >= 1),
             "sure_pairs": (self.sure_pairs, "in [0, 1]", 0 <= self.sure_pairs <= 1),
+            "sure_partners": (self.sure_partners, "an int >= 1",
+                              isinstance(self.sure_partners, (int, np.integer)) and self.sure_partners >= 1),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:
@@ -250,9 +258,9 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None
     markers whose point votes for its label itself (check_labels); for a pair of labels
     both in voted_labels (N,) bool, max_outside is tested on the frames where both are,
     and max_outside_unvoted on every frame. sure (T, N) bool: the markers whose point
-    votes for its label surely; with check.sure_pairs, a label of voted_labels left
-    without a partner tries again on every frame where it and the partner are sure
-    (_sure_pairs)."""
+    votes for its label surely; with check.sure_pairs, a label of voted_labels left with
+    fewer than check.sure_partners partners tries again on every frame where it and the
+    partner are sure (_sure_pairs), and keeps what it finds there when that is more."""
     T, N, _ = markers.shape
     for name, given in (("voted", voted), ("sure", sure)):
         if given is not None and np.shape(given) != (T, N):
@@ -274,9 +282,9 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None
     rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
              & (outside <= check.max_outside) & ~np.eye(N, dtype=bool))
     if sure is not None and voted_labels is not None and check.sure_pairs > 0:
-        for i in np.nonzero(np.asarray(voted_labels, bool) & ~rigid.any(1))[0]:
+        for i in np.nonzero(np.asarray(voted_labels, bool) & (rigid.sum(1) < check.sure_partners))[0]:
             again = _sure_pairs(markers, np.asarray(sure, bool), i, check)
-            if again is not None:
+            if again is not None and again[0].sum() > rigid[i].sum():
                 rigid[i], spread[i], rest[i] = again
     K = min(check.partners, max(N - 1, 1))
     partners = np.argsort(np.where(rigid, spread, np.inf), 1, kind="stable")[:, :K]
