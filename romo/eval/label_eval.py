@@ -55,8 +55,7 @@ ABLATIONS = {
     "rigid check: strict fits move finger labels only": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_body=False)),
     "rigid check as in the twenty-second release": dataclasses.replace(
-        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False, relabel_body=False,
-                                                           sure_pairs=0.0)),
+        _FULL, rigid=dataclasses.replace(_FULL.rigid, relabel_held=False, relabel_body=False, sure_pairs=0.0)),
     "rigid check: sure-vote pairs below 4 partners": dataclasses.replace(
         _FULL, rigid=dataclasses.replace(_FULL.rigid, sure_partners=4)),
     "rigid check: no pairs learned from sure votes": dataclasses.replace(

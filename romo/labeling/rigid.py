@@ -573,8 +573,8 @@ def check_labels(points: np.ndarray, offsets: np.ndarray, labels: np.ndarray, n_
 
     sure_votes (P,) int: with check.sure_pairs and voted_labels, each point's own vote where
     it is sure (-1 elsewhere; label_batches: the votes of at least check.sure_pairs
-    confidence), from which the voted labels left without a partner learn their pairs
-    again (rigid_pairs)."""
+    confidence), from which the voted labels left with fewer than check.sure_partners
+    partners learn their pairs again (rigid_pairs)."""
     points = np.asarray(points, np.float32)
     labels = np.asarray(labels)
     offsets = np.asarray(offsets, np.int64)
