@@ -246,7 +246,8 @@ def nan_median(a: np.ndarray, axis: int) -> np.ndarray:
 
 def _outside_share(dist: np.ndarray, rest: np.ndarray, reject: float) -> np.ndarray:
     """(N, N): the share of the frames with both markers seen (dist (S, N, N)) whose
-    distance is off rest (N, N) by more than reject metres."""
+    distance is off rest (N, N) by more than reject metres (any leading frame axis:
+    (S, N) against (N,) gives (N,))."""
     with np.errstate(invalid="ignore"):
         return (np.abs(dist - rest) > reject).sum(0) / np.maximum(np.isfinite(dist).sum(0), 1)
 
@@ -279,17 +280,26 @@ def rigid_pairs(markers: np.ndarray, check: RigidCheck, voted: np.ndarray | None
         on_votes = _outside_share(np.where(both_voted, dist, np.nan), rest, check.reject)
         on_votes = np.where(outside <= check.max_outside_unvoted, on_votes, np.inf)
         outside = np.where(mine[:, None] & mine[None], on_votes, outside)
-    rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
-             & (outside <= check.max_outside) & ~np.eye(N, dtype=bool))
+    rigid = _passes_rigid_tests(count, rest, spread, outside, check) & ~np.eye(N, dtype=bool)
     if sure is not None and voted_labels is not None and check.sure_pairs > 0:
+        sure = np.asarray(sure, bool)
         for i in np.nonzero(np.asarray(voted_labels, bool) & (rigid.sum(1) < check.sure_partners))[0]:
-            again = _sure_pairs(markers, np.asarray(sure, bool), i, check)
+            again = _sure_pairs(markers, sure, i, check)
             if again is not None and again[0].sum() > rigid[i].sum():
                 rigid[i], spread[i], rest[i] = again
     K = min(check.partners, max(N - 1, 1))
     partners = np.argsort(np.where(rigid, spread, np.inf), 1, kind="stable")[:, :K]
     return RigidPairs(partners.astype(np.int64), np.take_along_axis(rest, partners, 1).astype(np.float32),
                       np.take_along_axis(rigid, partners, 1))
+
+
+def _passes_rigid_tests(count, rest, spread, outside, check: RigidCheck) -> np.ndarray:
+    """Which pairs count as rigid (bool, the inputs' shape): seen together in at least
+    check.min_frames frames (count), median distance (rest, metres) under
+    check.max_distance, median absolute deviation (spread, metres) under check.max_spread
+    and at most check.max_outside of the frames off by more than check.reject (outside)."""
+    return ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
+            & (outside <= check.max_outside))
 
 
 def _sure_pairs(markers: np.ndarray, sure: np.ndarray, i: int, check: RigidCheck):
@@ -306,11 +316,8 @@ def _sure_pairs(markers: np.ndarray, sure: np.ndarray, i: int, check: RigidCheck
     count = np.isfinite(dist).sum(0)
     rest = nan_median(dist, 0)
     spread = nan_median(np.abs(dist - rest), 0)
-    with np.errstate(invalid="ignore"):
-        outside = (np.abs(dist - rest) > check.reject).sum(0) / np.maximum(count, 1)
-    rigid = ((count >= check.min_frames) & (rest < check.max_distance) & (spread < check.max_spread)
-             & (outside <= check.max_outside) & (np.arange(N) != i))
-    return rigid, spread, rest
+    outside = _outside_share(dist, rest, check.reject)
+    return _passes_rigid_tests(count, rest, spread, outside, check) & (np.arange(N) != i), spread, rest
 
 
 def _median_residuals(x: np.ndarray, frames: np.ndarray, labels: np.ndarray, markers: np.ndarray,
