@@ -75,7 +75,8 @@ def _train(args: argparse.Namespace) -> int:
                              hand_noise_deg=args.hand_noise_deg, init_from=args.init_from,
                              body_finger_share=args.body_finger_share, hand_wrist_share=args.hand_wrist_share,
                              hand_ghost_share=args.hand_ghost_share, hand_wrist_labels=args.hand_wrist_labels,
-                             hand_takes=args.hand_takes, procedural_fingers=args.procedural_fingers)
+                             hand_takes=args.hand_takes, procedural_fingers=args.procedural_fingers,
+                             hand_mirror=args.hand_mirror, finger_mix=args.finger_mix)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -219,6 +220,47 @@ def _eval_label(args: argparse.Namespace) -> int:
     return 0
 
 
+def _eval_select(args: argparse.Namespace) -> int:
+    import pathlib
+
+    from romo.data import shared_data_dir
+    from romo.eval.label_eval import check_grasps, full_labels, pooled_f1, selection_takes
+    from romo.labeling.model import load_model
+
+    data = pathlib.Path(args.data) if args.data else shared_data_dir()
+    if data is None:
+        raise ValueError("data not found: pass --data or set ROMO_SHARED_DATA")
+    if args.takes < 1 or args.frames < 1:
+        raise ValueError(f"--takes and --frames: expected >= 1, got {args.takes} and {args.frames}")
+    first = ([16] if args.takes > 16 else []) if args.first is None else args.first
+    if not all(0 < n <= args.takes for n in first):
+        raise ValueError(f"--first: expected counts in 1..{args.takes} (--takes), got {first}")
+    try:
+        grasps = tuple(int(x) for x in args.grasp_takes.split(":"))
+    except ValueError:
+        grasps = ()
+    if len(grasps) != 2:
+        raise ValueError(f"--grasp-takes: expected A:B (two integers), got {args.grasp_takes!r}")
+    check_grasps(grasps)
+    model = load_model(args.model)
+    print(f"# training-split selection sets, full configuration: {args.takes} takes x {args.frames} frames each, "
+          f"production and grab alternating, grasps from ManipNet takes {grasps[0]}..{grasps[1] - 1} per side "
+          "(procedural fingers: as drawn with all six); body / hand F1 (x100)")
+    for fingers in args.fingers:
+        pred, true = [], []
+        for seed in args.seeds:
+            template, takes = selection_takes(data, fingers, seed, args.takes, args.frames, grasps)
+            labels = full_labels(model, takes, template.layout.parts)
+            for n in sorted(set(first) | {args.takes}):
+                body, hand = pooled_f1(labels[:n], [t.labels for t in takes[:n]], template.layout.parts)
+                print(f"{fingers}, seeds {seed} + i, {n} takes: {100 * body:.2f} / {100 * hand:.2f}", flush=True)
+            pred += labels
+            true += [t.labels for t in takes]
+        body, hand = pooled_f1(pred, true, template.layout.parts)
+        print(f"{fingers}, pooled over {len(pred)} takes: {100 * body:.3f} / {100 * hand:.3f}", flush=True)
+    return 0
+
+
 def _bundle(args: argparse.Namespace) -> int:
     import json
 
@@ -292,6 +334,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="ManipNet takes per hand side that fingers are drawn from (the training split has 6)")
     train.add_argument("--procedural-fingers", type=float, default=0.0,
                        help="probability that a take's hand moves procedurally instead (romo.synth.motion.procedural_fingers)")
+    train.add_argument("--hand-mirror", action="store_true",
+                       help="fingers also move by the other side's ManipNet takes, mirrored")
+    train.add_argument("--finger-mix", type=float, default=0.0,
+                       help="probability that a hand moved by a take has each finger start at a frame of its own")
     train.add_argument("--init-from", help="start from this checkpoint's weights (same task and size), or from the "
                        "task's net of a labeling model such as romo/models/labeler_default.pt: fine-tuning")
     train.add_argument("--hand-frame", default="wrist", choices=["wrist", "own", "body"],
@@ -326,6 +372,25 @@ def build_parser() -> argparse.ArgumentParser:
                      help="probability that a hand moves procedurally (open, fist, point, pinch) instead of by a "
                           "held-out ManipNet grasp: labeling of finger motions beyond grasps")
     evl.set_defaults(func=_eval_label)
+
+    evs = ev_sub.add_parser("select", help="body / hand F1 on the training-split sets releases are chosen on "
+                            "(never the held-out split)")
+    from romo.eval.label_eval import SELECTION_FINGERS, SELECTION_SEEDS
+
+    evs.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
+    evs.add_argument("--data", help="the shared data folder (default: $ROMO_SHARED_DATA)")
+    evs.add_argument("--fingers", nargs="+", default=list(SELECTION_FINGERS), choices=list(SELECTION_FINGERS),
+                     help="grasps: training-split ManipNet takes (--grasp-takes); procedural: open, fist, point, pinch")
+    evs.add_argument("--seeds", nargs="+", type=int, default=list(SELECTION_SEEDS),
+                     help="one set per seed: takes seed + i")
+    evs.add_argument("--takes", type=int, default=32, help="takes per set")
+    evs.add_argument("--first", nargs="*", type=int, default=None,
+                     help="also score the first n takes of each set (default: 16, the 16-take sets, when --takes is more)")
+    evs.add_argument("--frames", type=int, default=600)
+    evs.add_argument("--grasp-takes", default="0:4",
+                     help="A:B, the training split's ManipNet takes A..B-1 per side (name order) the grasp sets' fingers "
+                          "move by: 0:4 (default) are those `--hand-takes 4` trains on, 4:6 the two it never sees")
+    evs.set_defaults(func=_eval_select)
 
     lab = sub.add_parser("label", help="label raw C3D captures (writes labeled C3D, TRC or npz)")
     lab.add_argument("input", nargs="+", help="C3D files (only read)")

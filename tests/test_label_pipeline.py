@@ -1532,3 +1532,63 @@ def test_mirror_labels_pair_left_and_right_names():
     assert not paired[lay.parts > 0].any()
     assert [lay.names[i] for i in np.nonzero(~paired & (lay.parts == 0))[0]] == ["ARIEL", "C7", "T10", "CLAV", "STRN",
                                                                                   "MFWT", "MBWT"]
+
+
+@pytest.mark.shared_data
+def test_selection_takes_are_the_training_splits_alternating_profiles(shared_data):
+    from romo.eval.label_eval import held_out_takes, selection_takes
+    from romo.train.loop import TakeSource
+
+    _, takes = selection_takes(shared_data, "grasps", 424242, 3, 40)
+    train = TakeSource(shared_data, held_out=False, hand_takes=4)
+    for i, take in enumerate(takes):
+        # the same take as the training split's source makes, in the alternating profile
+        np.testing.assert_array_equal(take.points, train.take(424242 + i, ("production", "grab")[i % 2], 40).points)
+        assert take.n_frames == 40
+    other = train.take(424243, "production", 40)
+    assert not np.array_equal(takes[1].points, other.points)  # take 1 is grab's, not production's
+    _, held = held_out_takes(shared_data, ["production"], 1, 40, seed=424242)
+    assert not np.array_equal(takes[0].points, held["production"][0].points)
+    _, procedural = selection_takes(shared_data, "procedural", 424242, 1, 40)
+    fingers = np.nonzero(default_template().layout.parts > 0)[0]
+    rel = lambda t: t.markers[:, fingers] - t.markers[:, fingers].mean(1, keepdims=True)  # noqa: E731
+    assert np.abs(rel(procedural[0]) - rel(takes[0])).max() > 0.01
+    # grasps (4, 6): the same bodies, fingers by the two training-split takes a 4-take run never saw
+    _, unseen = selection_takes(shared_data, "grasps", 424242, 1, 40, grasps=(4, 6))
+    body_joints = [k for k, n in enumerate(default_template().skeleton.names) if not n[-1] in "123"]
+    np.testing.assert_array_equal(unseen[0].local_rot[:, body_joints], takes[0].local_rot[:, body_joints])
+    assert np.abs(rel(unseen[0]) - rel(takes[0])).max() > 0.01
+    for bad in ((4, 7), (3, 3), (2,)):
+        with pytest.raises(ValueError, match="grasps: expected"):
+            selection_takes(shared_data, "grasps", 424242, 1, 40, grasps=bad)
+    with pytest.raises(ValueError, match="fingers expected one of"):
+        selection_takes(shared_data, "gloves", 424242, 1, 40)
+    with pytest.raises(ValueError, match="n_takes >= 1"):
+        selection_takes(shared_data, "grasps", 424242, 0, 40)
+
+
+@pytest.mark.shared_data
+def test_romo_eval_select_prints_each_set_and_the_pool(shared_data, tiny_model_file, capsys):
+    from romo.cli import main
+    from romo.eval.label_eval import full_labels, pooled_f1, selection_takes
+
+    assert main(["eval", "select", "--model", str(tiny_model_file), "--data", str(shared_data), "--fingers", "grasps",
+                 "--seeds", "7", "8", "--takes", "2", "--first", "1", "--frames", "30"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    rows = [line for line in out if not line.startswith("#")]
+    assert [r.split(":")[0] for r in rows] == ["grasps, seeds 7 + i, 1 takes", "grasps, seeds 7 + i, 2 takes",
+                                               "grasps, seeds 8 + i, 1 takes", "grasps, seeds 8 + i, 2 takes",
+                                               "grasps, pooled over 4 takes"]
+    # the printed pool is the four takes' points together
+    model = load_model(str(tiny_model_file))
+    template, a = selection_takes(shared_data, "grasps", 7, 2, 30)
+    _, b = selection_takes(shared_data, "grasps", 8, 2, 30)
+    body, hand = pooled_f1(full_labels(model, a + b, template.layout.parts), [t.labels for t in a + b],
+                           template.layout.parts)
+    assert rows[-1].split(": ")[1] == f"{100 * body:.3f} / {100 * hand:.3f}"
+    for bad, message in ((["--takes", "0"], "--takes and --frames"), (["--first", "3"], "--first"),
+                         (["--grasp-takes", "4"], "--grasp-takes: expected A:B"),
+                         (["--grasp-takes", "5:7"], "grasps: expected")):
+        assert main(["eval", "select", "--model", str(tiny_model_file), "--data", str(shared_data), "--takes", "2"]
+                    + bad) == 1
+        assert message in capsys.readouterr().err

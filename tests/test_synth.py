@@ -118,6 +118,37 @@ def test_procedural_fingers_and_combine(template, rng):
     assert not np.allclose(both.local_rot[:, 22:37], np.eye(3)) and np.allclose(both.local_rot[:, :22], np.eye(3))
 
 
+def test_mix_fingers_plays_each_finger_from_its_own_start(template):
+    from romo.synth.motion import finger_groups, mix_fingers
+
+    sk = template.skeleton
+    groups = finger_groups(sk, "right")
+    assert len(groups) == 5 and all(len(g) == 3 for g in groups)
+    assert sorted(np.concatenate(groups).tolist()) == sorted(finger_joint_indices(sk, "right").tolist())
+    assert {sk.names[g[0]][:-1] for g in groups} == {f"right_{f}" for f in ("index", "middle", "ring", "pinky", "thumb")}
+    # a hand take whose frame t turns every right finger joint by t degrees about x
+    T = 200
+    ang = np.radians(np.arange(T, dtype=np.float64))
+    turn = np.zeros((T, 3, 3))
+    turn[:, 0, 0] = 1
+    turn[:, 1, 1], turn[:, 1, 2], turn[:, 2, 1], turn[:, 2, 2] = np.cos(ang), -np.sin(ang), np.sin(ang), np.cos(ang)
+    rot = np.tile(np.eye(3, dtype=np.float32), (T, sk.n_joints, 1, 1))
+    rot[:, finger_joint_indices(sk, "right")] = turn[:, None].astype(np.float32)
+    hand = Motion(rot, np.zeros((T, 3), np.float32), 120.0)
+    body = Motion(np.tile(np.eye(3, dtype=np.float32), (50, sk.n_joints, 1, 1)), np.zeros((50, 3), np.float32), 120.0)
+    out = mix_fingers(body, hand, sk, "right", np.random.default_rng(3))
+    starts = []
+    for g in groups:
+        frame = np.round(np.degrees(np.arctan2(out.local_rot[:, g, 2, 1], out.local_rot[:, g, 1, 1]))).astype(int) % 360
+        assert (frame == frame[:, :1]).all()  # a finger's three joints share one frame
+        step = np.diff(frame[:, 0]) % T
+        assert ((step == 1) | (frame[1:, 0] == 0)).all()  # each plays on frame by frame (looping at T)
+        starts.append(frame[0, 0])
+    assert len(set(starts)) > 1  # the fingers start apart
+    others = np.setdiff1d(np.arange(sk.n_joints), finger_joint_indices(sk, "right"))
+    assert np.array_equal(out.local_rot[:, others], body.local_rot[:, others])
+
+
 def test_occlusion_follows_the_real_statistics(stats, rng, tmp_path):
     body, hands = stats
     for st, target in ((body, 0.005), (hands, 0.06), (body, 0.15)):

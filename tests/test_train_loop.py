@@ -36,7 +36,8 @@ def test_training_resumes_to_the_same_weights(shared_data, tmp_path):
     assert any("resumed from step 3" in line for line in logs)
 
 
-@pytest.mark.parametrize("field", ["body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers"])
+@pytest.mark.parametrize("field", ["body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers",
+                                   "finger_mix"])
 @pytest.mark.parametrize("share", [-0.1, 1.5, float("nan")])
 def test_shares_are_shares(field, share):
     with pytest.raises(ValueError, match=field):
@@ -193,3 +194,33 @@ def test_takes_with_procedural_fingers_and_more_hand_takes(shared_data):
         TakeSource(shared_data, held_out=False, max_bodies=1, procedural_fingers=1.5)
     with pytest.raises(ValueError, match="hand_takes"):
         TakeSource(shared_data, held_out=False, max_bodies=1, hand_takes=0)
+
+
+@pytest.mark.shared_data
+def test_takes_with_mirrored_and_mixed_fingers(shared_data):
+    import numpy as np
+
+    from romo.synth.motion import finger_joint_indices, mirror, random_full_body_motion
+    from romo.train.loop import TakeSource
+
+    plain = TakeSource(shared_data, held_out=False, max_bodies=2, hand_takes=2)
+    wide = TakeSource(shared_data, held_out=False, max_bodies=2, hand_takes=2, hand_mirror=True, finger_mix=1.0)
+    sk = plain.template.skeleton
+    # each side draws from its own takes, then from the other side's mirrored
+    assert [len(wide.hands[s]) for s in ("left", "right")] == [4, 4]
+    right_as_left = mirror(plain.hands["right"][0], sk)
+    np.testing.assert_array_equal(wide.hands["left"][2].local_rot, right_as_left.local_rot)
+    left, right = finger_joint_indices(sk, "left"), finger_joint_indices(sk, "right")
+    assert not np.allclose(right_as_left.local_rot[:, left], np.eye(3), atol=1e-3)
+    np.testing.assert_allclose(right_as_left.local_rot[:, right], np.broadcast_to(np.eye(3), (len(right_as_left.local_rot), 15, 3, 3)), atol=1e-6)
+    # finger_mix 0 leaves every draw as it was; 1 changes the fingers and nothing else
+    same = TakeSource(shared_data, held_out=False, max_bodies=2, hand_takes=2, finger_mix=0.0)
+    assert np.array_equal(plain.take(5, "production", 60).points, same.take(5, "production", 60).points)
+    body = np.setdiff1d(np.arange(sk.n_joints), np.r_[left, right])
+    for seed in range(3):
+        a = random_full_body_motion(sk, plain.bodies, plain.hands, np.random.default_rng(seed))
+        b = random_full_body_motion(sk, plain.bodies, plain.hands, np.random.default_rng(seed), finger_mix=1.0)
+        np.testing.assert_array_equal(a.local_rot[:, body], b.local_rot[:, body])
+        assert not np.allclose(a.local_rot[:, left], b.local_rot[:, left], atol=1e-3)
+    with pytest.raises(ValueError, match="finger_mix"):
+        TakeSource(shared_data, held_out=False, max_bodies=1, finger_mix=2.0)

@@ -1,4 +1,5 @@
-"""`romo eval label`: label accuracy on held-out synthetic takes, with ablations.
+"""`romo eval label`: label accuracy on held-out synthetic takes, with ablations; `romo eval
+select`: the full configuration on the training-split sets that releases are chosen on.
 
 The networks run once per take and network configuration (LabelConfig.network_stages);
 the ablations of the stages after them (thumb-side test, tracklets and how they
@@ -140,3 +141,59 @@ def held_out_takes(data_dir: pathlib.Path, profiles, n_takes: int, frames: int, 
 
     source = TakeSource(data_dir, held_out=True, procedural_fingers=procedural_fingers)
     return source.template, {p: [source.take(seed + i, p, frames) for i in range(n_takes)] for p in profiles}
+
+
+# The training-split sets every release since the eleventh was chosen on (romo/models/README.md):
+# takes seed + i, production and grab alternating, fingers from the first four ManipNet
+# grasps per side or procedural (the procedural sets drawn with all six grasp takes per
+# side, as when they were first made: the count changes the random draws).
+SELECTION_SEEDS = (424242, 616161)
+SELECTION_FINGERS = {"grasps": 0.0, "procedural": 1.0}  # probability of procedural fingers
+TRAINING_GRASPS = 6  # ManipNet takes per side in the training split
+SELECTION_GRASPS = (0, 4)
+
+
+def check_grasps(grasps) -> None:
+    """ValueError unless grasps is (a, b) with 0 <= a < b <= TRAINING_GRASPS."""
+    if not (len(grasps) == 2 and 0 <= grasps[0] < grasps[1] <= TRAINING_GRASPS):
+        raise ValueError(f"grasps: expected (a, b) with 0 <= a < b <= {TRAINING_GRASPS}, got {tuple(grasps)}")
+
+
+def selection_takes(data_dir: pathlib.Path, fingers: str, seed: int, n_takes: int, frames: int = 600,
+                    grasps: tuple[int, int] = SELECTION_GRASPS):
+    """(template, takes): the training-split selection set `fingers` ('grasps' or
+    'procedural') of seed: takes seed + i, i < n_takes, profile production for even i and
+    grab for odd, at most `frames` frames each. grasps (a, b), for 'grasps' only: the
+    fingers move by the training split's ManipNet takes a..b-1 per side, in name order
+    (the default (0, 4) is what `--hand-takes 4` trains on; (4, 6) are the two such a run
+    never saw)."""
+    from romo.train.loop import TakeSource
+
+    if fingers not in SELECTION_FINGERS:
+        raise ValueError(f"selection_takes: fingers expected one of {sorted(SELECTION_FINGERS)}, got {fingers!r}")
+    if n_takes < 1 or frames < 1:
+        raise ValueError(f"selection_takes: expected n_takes >= 1 and frames >= 1, got {n_takes} and {frames}")
+    check_grasps(grasps)
+    source = TakeSource(data_dir, held_out=False, hand_takes=TRAINING_GRASPS,
+                        procedural_fingers=SELECTION_FINGERS[fingers])
+    if fingers == "grasps":  # the procedural sets keep all six: their draws are as they were made
+        source.hands = {side: takes[grasps[0]:grasps[1]] for side, takes in source.hands.items()}
+    return source.template, [source.take(seed + i, ("production", "grab")[i % 2], frames) for i in range(n_takes)]
+
+
+def full_labels(model, takes, parts: np.ndarray) -> list[np.ndarray]:
+    """Each take's predicted point labels (P,) under the full configuration (LabelConfig()),
+    as evaluate gives them; parts: (N,) part id of each label."""
+    names = tuple(model.marker_names)
+    out = []
+    for take in takes:
+        raw = RawTake(take.points, take.offsets, take.rate)
+        conf, feats = network_confidences(model, raw, _FULL)
+        out.append(labels_from_confidences(raw, conf, feats, names, _FULL, parts).point_labels)
+    return out
+
+
+def pooled_f1(pred: list[np.ndarray], true: list[np.ndarray], parts: np.ndarray) -> tuple[float, float]:
+    """(body F1, hand F1) over the points of all the takes together."""
+    p, t = np.concatenate(pred), np.concatenate(true)
+    return (label_scores(p, t, np.nonzero(parts == 0)[0])["f1"], label_scores(p, t, np.nonzero(parts > 0)[0])["f1"])

@@ -206,6 +206,25 @@ def finger_joint_indices(skeleton: Skeleton, side: str) -> np.ndarray:
     return np.array([k for k, n in enumerate(skeleton.names) if n.startswith(f"{side}_") and n[-1] in "123"])
 
 
+def finger_groups(skeleton: Skeleton, side: str) -> list[np.ndarray]:
+    """The joint indices of each finger of one hand (five arrays of 3, skeleton order)."""
+    idx = finger_joint_indices(skeleton, side)
+    names = [skeleton.names[k][:-1] for k in idx]  # "left_index1" -> "left_index"
+    return [idx[[j for j, n in enumerate(names) if n == finger]] for finger in dict.fromkeys(names)]
+
+
+def mix_fingers(motion: Motion, hand: Motion, skeleton: Skeleton, side: str, rng: np.random.Generator) -> Motion:
+    """`motion` with each finger of `side` playing `hand`'s rotations of that finger from a
+    start frame of its own (resampled to the motion's rate, looped when shorter): finger
+    poses that no capture holds as a whole, each finger's own motion a captured one."""
+    h = resample(hand, motion.rate)
+    rot = motion.local_rot.copy()
+    for joints in finger_groups(skeleton, side):
+        frames = (int(rng.integers(0, h.n_frames)) + np.arange(motion.n_frames)) % h.n_frames
+        rot[:, joints] = h.local_rot[frames][:, joints]
+    return Motion(rot, motion.root_trans, motion.rate)
+
+
 def combine(body: Motion, skeleton: Skeleton, left: Motion | None = None, right: Motion | None = None,
             rng: np.random.Generator | None = None) -> Motion:
     """Body motion with the finger rotations of hand motions (resampled to the body's rate,
@@ -269,12 +288,14 @@ def procedural_fingers(skeleton: Skeleton, n_frames: int, rate: float, rng: np.r
 
 def random_full_body_motion(skeleton: Skeleton, bodies: list[Motion], hands: dict[str, list[Motion]],
                             rng: np.random.Generator, rate: float = 120.0, speed_range=(0.8, 1.25),
-                            mirror_p: float = 0.5, procedural_share: float = 0.0) -> Motion:
+                            mirror_p: float = 0.5, procedural_share: float = 0.0, finger_mix: float = 0.0) -> Motion:
     """One training motion: a random body take (mirrored with probability `mirror_p`, played at a
     random speed in `speed_range`, resampled to `rate`) with random hand takes for its fingers
     (hands[side] lists retargeted hand motions; an empty list means procedural fingers).
     procedural_share: the probability that a side with hand takes moves procedurally
-    all the same (drawn per side after the takes, so that 0 leaves the draws as they were)."""
+    all the same (drawn per side after the takes, so that 0 leaves the draws as they were).
+    finger_mix: the probability that a side moved by a hand take has each finger start at
+    a frame of its own (mix_fingers; drawn last, so that 0 leaves the draws as they were)."""
     if not bodies:
         raise ValueError("random_full_body_motion: no body motions to draw from")
     body = bodies[int(rng.integers(len(bodies)))]
@@ -293,4 +314,8 @@ def random_full_body_motion(skeleton: Skeleton, bodies: list[Motion], hands: dic
             if side in missing:
                 rot[:, finger_joint_indices(skeleton, side)] = fingers[:, 15 * h: 15 * h + 15]
         out = Motion(rot, out.root_trans, out.rate)
+    if finger_mix > 0:
+        for side in ("left", "right"):
+            if picked[side] is not None and rng.random() < finger_mix:
+                out = mix_fingers(out, picked[side], skeleton, side, rng)
     return out

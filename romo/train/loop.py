@@ -20,7 +20,7 @@ import torch
 from romo.bodies import default_template
 from romo.io.bvh import read_bvh
 from romo.nets.labeler import LabelerNet, assignment_loss
-from romo.synth.motion import BANDAI_TO_SMPLH, manipnet_map, random_full_body_motion, retarget
+from romo.synth.motion import BANDAI_TO_SMPLH, manipnet_map, mirror, random_full_body_motion, retarget
 from romo.synth.occlusion import OcclusionStats
 from romo.synth.takes import make_take
 from romo.labeling.hands import HandRig
@@ -83,6 +83,9 @@ class LabelerTrainConfig:
     init_from: a `romo train` checkpoint of the same task and network size whose weights
         start this run (fine-tuning), or of the same width and a smaller depth (the added
         blocks start as identities, _deeper); None: random initialisation.
+    hand_takes, procedural_fingers, hand_mirror, finger_mix: where the fingers' motion
+        comes from (TakeSource); the last two widen the training takes' finger poses
+        only: the validation takes keep the held-out split's own.
     """
 
     task: str = "labeler"
@@ -105,6 +108,8 @@ class LabelerTrainConfig:
     hand_wrist_labels: bool = False
     hand_takes: int = 4
     procedural_fingers: float = 0.0
+    hand_mirror: bool = False
+    finger_mix: float = 0.0
     init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
@@ -132,7 +137,7 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         if not self.hand_noise_deg >= 0:
             raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
-        for name in ("body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers"):
+        for name in ("body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers", "finger_mix"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected a share in [0, 1], got {getattr(self, name)}")
         if self.hand_placement is not None and not self.hand_placement >= 0:
@@ -147,16 +152,24 @@ class TakeSource:
     """Synthetic takes from the training (or held-out) motions of the shared data."""
 
     def __init__(self, data_dir: pathlib.Path, held_out: bool, max_bodies: int | None = None,
-                 hand_placement: float | None = None, hand_takes: int = 4, procedural_fingers: float = 0.0):
+                 hand_placement: float | None = None, hand_takes: int = 4, procedural_fingers: float = 0.0,
+                 hand_mirror: bool = False, finger_mix: float = 0.0):
         """hand_takes: how many ManipNet takes per hand side to draw fingers from (the
         first of the split's, by name; the held-out split has 2, the training split 6);
         procedural_fingers: the probability that a hand moves by
-        romo.synth.motion.procedural_fingers instead (per take and side)."""
+        romo.synth.motion.procedural_fingers instead (per take and side);
+        hand_mirror: each side also draws from the other side's takes, mirrored
+        (romo.synth.motion.mirror); finger_mix: the probability that a hand moved by a
+        take has each finger start at a frame of its own (romo.synth.motion.mix_fingers).
+        The last two are for training: they widen the finger poses seen."""
         if hand_takes < 1:
             raise ValueError(f"TakeSource: hand_takes expected >= 1, got {hand_takes}")
         if not 0 <= procedural_fingers <= 1:
             raise ValueError(f"TakeSource: procedural_fingers expected a probability in [0, 1], got {procedural_fingers}")
+        if not 0 <= finger_mix <= 1:
+            raise ValueError(f"TakeSource: finger_mix expected a probability in [0, 1], got {finger_mix}")
         self.procedural_fingers = procedural_fingers
+        self.finger_mix = finger_mix
         self.template = default_template()
         if hand_placement is not None:
             var = dataclasses.replace(self.template.variation, hand_placement=hand_placement)
@@ -176,6 +189,10 @@ class TakeSource:
         # only the takes kept are read and retargeted
         self.hands = {side: [retarget(read_bvh(p, unit="m"), sk, manipnet_map(side)) for p in files]
                       for side, files in hand_files.items()}
+        if hand_mirror:  # mirror() swaps the sides' joints: a right hand's take moves the left hand
+            own = {side: list(takes) for side, takes in self.hands.items()}
+            self.hands = {side: own[side] + [mirror(m, sk) for m in own[other]]
+                          for side, other in (("left", "right"), ("right", "left"))}
         occ = data_dir / "occlusion"
         self.stats = OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
 
@@ -183,7 +200,7 @@ class TakeSource:
         """A SynthTake of at most n_frames from a random full-body motion, reproducible from seed."""
         rng = np.random.default_rng(seed)
         motion = random_full_body_motion(self.template.skeleton, self.bodies, self.hands, rng,
-                                         procedural_share=self.procedural_fingers)
+                                         procedural_share=self.procedural_fingers, finger_mix=self.finger_mix)
         if motion.n_frames > n_frames:
             start = int(rng.integers(0, motion.n_frames - n_frames + 1))
             motion = dataclasses.replace(motion, local_rot=motion.local_rot[start:start + n_frames],
@@ -375,7 +392,8 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
         log(f"initialised from {cfg.init_from} (step {init.get('step')})")
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     fingers = dict(hand_takes=cfg.hand_takes, procedural_fingers=cfg.procedural_fingers)
-    source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement, **fingers)
+    source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement,
+                        hand_mirror=cfg.hand_mirror, finger_mix=cfg.finger_mix, **fingers)  # validation: as evaluated
     val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies, hand_placement=cfg.hand_placement, **fingers)
     val_batch = _validation_batch(val_source, cfg)
     cache: dict = {}
