@@ -14,6 +14,7 @@ single frame) is a separate model, evaluated on the same takes.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import pathlib
 
 import numpy as np
@@ -89,18 +90,11 @@ def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS, per_take: bool 
     show how much the takes differ (a few hard takes move the pooled figures)."""
     body = np.nonzero(parts == 0)[0]
     hands = np.nonzero(parts > 0)[0]
-    names = tuple(model.marker_names)
     pred = {name: [] for name in configs}
     true = []
     for take in takes:
-        raw = RawTake(take.points, take.offsets, take.rate)
-        runs = {}
-        for name, cfg in configs.items():
-            key = cfg.network_stages()
-            if key not in runs:
-                runs[key] = network_confidences(model, raw, cfg)
-            conf, feats = runs[key]
-            pred[name].append(labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels)
+        for name, labels in take_labels(model, take, parts, configs).items():
+            pred[name].append(labels)
         true.append(take.labels)
     t = np.concatenate(true)
     out = {}
@@ -110,6 +104,21 @@ def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS, per_take: bool 
         if per_take:
             out[name]["takes"] = [{"body": label_scores(pi, ti, body), "hands": label_scores(pi, ti, hands)}
                                   for pi, ti in zip(pred[name], true)]
+    return out
+
+
+def take_labels(model, take, parts: np.ndarray, configs=ABLATIONS) -> dict[str, np.ndarray]:
+    """{config name: (P,) predicted point labels of one SynthTake}; the networks run once per
+    network configuration (LabelConfig.network_stages); parts: (N,) part id of each label."""
+    raw = RawTake(take.points, take.offsets, take.rate)
+    names = tuple(model.marker_names)
+    runs, out = {}, {}
+    for name, cfg in configs.items():
+        key = cfg.network_stages()
+        if key not in runs:
+            runs[key] = network_confidences(model, raw, cfg)
+        conf, feats = runs[key]
+        out[name] = labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels
     return out
 
 
@@ -167,33 +176,37 @@ def selection_takes(data_dir: pathlib.Path, fingers: str, seed: int, n_takes: in
     fingers move by the training split's ManipNet takes a..b-1 per side, in name order
     (the default (0, 4) is what `--hand-takes 4` trains on; (4, 6) are the two such a run
     never saw)."""
-    from romo.train.loop import TakeSource
-
     if fingers not in SELECTION_FINGERS:
         raise ValueError(f"selection_takes: fingers expected one of {sorted(SELECTION_FINGERS)}, got {fingers!r}")
     if n_takes < 1 or frames < 1:
         raise ValueError(f"selection_takes: expected n_takes >= 1 and frames >= 1, got {n_takes} and {frames}")
     check_grasps(grasps)
+    source = _selection_source(pathlib.Path(data_dir).resolve(), fingers, tuple(grasps))
+    return source.template, [source.take(seed + i, ("production", "grab")[i % 2], frames) for i in range(n_takes)]
+
+
+@functools.lru_cache(maxsize=2)
+def _selection_source(data_dir: pathlib.Path, fingers: str, grasps: tuple[int, int]):
+    """The TakeSource of a selection set, kept for the next seed (reading and retargeting
+    the motions takes seconds; TakeSource.take is a pure function of its seed)."""
+    from romo.train.loop import TakeSource
+
     source = TakeSource(data_dir, held_out=False, hand_takes=TRAINING_GRASPS,
                         procedural_fingers=SELECTION_FINGERS[fingers])
     if fingers == "grasps":  # the procedural sets keep all six: their draws are as they were made
         source.hands = {side: takes[grasps[0]:grasps[1]] for side, takes in source.hands.items()}
-    return source.template, [source.take(seed + i, ("production", "grab")[i % 2], frames) for i in range(n_takes)]
+    return source
 
 
 def full_labels(model, takes, parts: np.ndarray) -> list[np.ndarray]:
     """Each take's predicted point labels (P,) under the full configuration (LabelConfig()),
     as evaluate gives them; parts: (N,) part id of each label."""
-    names = tuple(model.marker_names)
-    out = []
-    for take in takes:
-        raw = RawTake(take.points, take.offsets, take.rate)
-        conf, feats = network_confidences(model, raw, _FULL)
-        out.append(labels_from_confidences(raw, conf, feats, names, _FULL, parts).point_labels)
-    return out
+    return [take_labels(model, take, parts, {"full": _FULL})["full"] for take in takes]
 
 
 def pooled_f1(pred: list[np.ndarray], true: list[np.ndarray], parts: np.ndarray) -> tuple[float, float]:
-    """(body F1, hand F1) over the points of all the takes together."""
+    """(body F1, hand F1), fractions in [0, 1], over the points of all the takes together;
+    pred, true: per take (P_i,) int point labels, -1 for a ghost; parts: (N,) part id of
+    each label (0 body, 1/2 hands)."""
     p, t = np.concatenate(pred), np.concatenate(true)
     return (label_scores(p, t, np.nonzero(parts == 0)[0])["f1"], label_scores(p, t, np.nonzero(parts > 0)[0])["f1"])

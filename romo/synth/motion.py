@@ -216,7 +216,9 @@ def finger_groups(skeleton: Skeleton, side: str) -> list[np.ndarray]:
 def mix_fingers(motion: Motion, hand: Motion, skeleton: Skeleton, side: str, rng: np.random.Generator) -> Motion:
     """`motion` with each finger of `side` playing `hand`'s rotations of that finger from a
     start frame of its own (resampled to the motion's rate, looped when shorter): finger
-    poses that no capture holds as a whole, each finger's own motion a captured one."""
+    poses that no capture holds as a whole, each finger's own motion a captured one.
+    motion, hand: Motions of `skeleton` (local_rot (T, K, 3, 3), any rates); the result has
+    motion's frames, rate and root translation (metres)."""
     h = resample(hand, motion.rate)
     rot = motion.local_rot.copy()
     for joints in finger_groups(skeleton, side):

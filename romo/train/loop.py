@@ -190,8 +190,7 @@ class TakeSource:
         self.hands = {side: [retarget(read_bvh(p, unit="m"), sk, manipnet_map(side)) for p in files]
                       for side, files in hand_files.items()}
         if hand_mirror:  # mirror() swaps the sides' joints: a right hand's take moves the left hand
-            own = {side: list(takes) for side, takes in self.hands.items()}
-            self.hands = {side: own[side] + [mirror(m, sk) for m in own[other]]
+            self.hands = {side: self.hands[side] + [mirror(m, sk) for m in self.hands[other]]
                           for side, other in (("left", "right"), ("right", "left"))}
         occ = data_dir / "occlusion"
         self.stats = OcclusionStats.from_npz(occ / "front_waist.npz"), OcclusionStats.from_npz(occ / "ten_finger.npz")
