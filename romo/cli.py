@@ -76,7 +76,7 @@ def _train(args: argparse.Namespace) -> int:
                              body_finger_share=args.body_finger_share, hand_wrist_share=args.hand_wrist_share,
                              hand_ghost_share=args.hand_ghost_share, hand_wrist_labels=args.hand_wrist_labels,
                              hand_takes=args.hand_takes, procedural_fingers=args.procedural_fingers,
-                             hand_mirror=args.hand_mirror, finger_mix=args.finger_mix)
+                             hand_mirror=args.hand_mirror, finger_mix=args.finger_mix, val_split=args.val_split)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -345,6 +345,9 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--hand-placement", type=float, help="actors' hand-marker placement noise, metres (default: the template's)")
     train.add_argument("--align", default="teacher", choices=["teacher", "none"],
                        help="undo the true root rotation (teacher) or learn yaw invariance (none)")
+    train.add_argument("--val-split", default="train", choices=["train", "unused-grasps", "held-out"],
+                       help="motions of the validation takes: the training split's (in takes of their own seeds), its "
+                            "ManipNet grasps beyond --hand-takes, or the held-out split (monitoring only either way)")
     train.add_argument("--seed", type=int, default=0)
     train.add_argument("--no-resume", action="store_true", help="start afresh even if a checkpoint exists")
     train.set_defaults(func=_train)

@@ -13,7 +13,7 @@ TINY = LabelerTrainConfig(steps=4, batch_frames=4, width=16, depth=1, k=4, sinkh
 def test_training_resumes_to_the_same_weights(shared_data, tmp_path):
     logs = []
     train_labeler(TINY, shared_data, tmp_path / "a", max_bodies=2, log=logs.append)
-    assert any("held-out val_accuracy" in line for line in logs)
+    assert any("train val_accuracy" in line for line in logs)
     full = torch.load(tmp_path / "a" / "checkpoint.pt", weights_only=False)
     assert full["step"] == 4 and 0 <= full["metrics"]["val_accuracy"] <= 1
     # Interrupted after 3 steps, then resumed to 4: the same weights.
@@ -224,3 +224,67 @@ def test_takes_with_mirrored_and_mixed_fingers(shared_data):
         assert not np.allclose(a.local_rot[:, left], b.local_rot[:, left], atol=1e-3)
     with pytest.raises(ValueError, match="finger_mix"):
         TakeSource(shared_data, held_out=False, max_bodies=1, finger_mix=2.0)
+
+
+@pytest.mark.shared_data
+def test_the_validation_split_leaves_the_weights_alone(shared_data, tmp_path):
+    logs = []
+    train_labeler(TINY, shared_data, tmp_path / "train", max_bodies=2, log=logs.append)
+    held = dataclasses.replace(TINY, val_split="held-out")
+    train_labeler(held, shared_data, tmp_path / "held", max_bodies=2, log=logs.append)
+    assert any("train val_accuracy" in line for line in logs) and any("held-out val_accuracy" in line for line in logs)
+    a = torch.load(tmp_path / "train" / "checkpoint.pt", weights_only=False)
+    b = torch.load(tmp_path / "held" / "checkpoint.pt", weights_only=False)
+    for k, v in a["model"].items():
+        assert torch.equal(b["model"][k], v), k
+    # the two validations see other points, so the check above could fail
+    from romo.train.loop import _validation_batch, validation_source
+
+    ours = _validation_batch(validation_source(shared_data, TINY, max_bodies=2), TINY)[0]
+    theirs = _validation_batch(validation_source(shared_data, held, max_bodies=2), held)[0]
+    assert ours.shape != theirs.shape or not torch.equal(ours, theirs)
+    # a run stopped under one validation resumes under another, to the same weights
+    train_labeler(held, shared_data, tmp_path / "c", max_bodies=2, log=logs.append, stop_at=3)
+    logs.clear()
+    train_labeler(dataclasses.replace(TINY, val_split="unused-grasps"), shared_data, tmp_path / "c", max_bodies=2,
+                  log=logs.append)
+    assert any("resumed from step 3" in line for line in logs)
+    assert any("unused-grasps val_accuracy" in line for line in logs)
+    c = torch.load(tmp_path / "c" / "checkpoint.pt", weights_only=False)
+    for k, v in a["model"].items():
+        torch.testing.assert_close(c["model"][k], v, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.shared_data
+def test_validation_sources_keep_to_their_split(shared_data):
+    import numpy as np
+
+    from romo.train.loop import TakeSource, validation_source
+
+    train = TakeSource(shared_data, held_out=False, max_bodies=2, hand_takes=6)
+    held = TakeSource(shared_data, held_out=True, max_bodies=2)
+    cfg = dataclasses.replace(TINY, hand_takes=4)
+    own = validation_source(shared_data, cfg, max_bodies=2)
+    for a, b in zip(own.bodies, train.bodies, strict=True):
+        np.testing.assert_array_equal(a.local_rot, b.local_rot)
+    for side in ("left", "right"):
+        assert len(own.hands[side]) == 4
+        for a, b in zip(own.hands[side], train.hands[side][:4]):
+            np.testing.assert_array_equal(a.local_rot, b.local_rot)
+    unused = validation_source(shared_data, dataclasses.replace(cfg, val_split="unused-grasps"), max_bodies=2)
+    for side in ("left", "right"):  # the training split's fifth and sixth takes, which the run never draws
+        assert len(unused.hands[side]) == 2
+        for a, b in zip(unused.hands[side], train.hands[side][4:], strict=True):
+            np.testing.assert_array_equal(a.local_rot, b.local_rot)
+    assert unused.procedural_fingers == 0
+    out = validation_source(shared_data, dataclasses.replace(cfg, val_split="held-out"), max_bodies=2)
+    for a, b in zip(out.bodies, held.bodies, strict=True):
+        np.testing.assert_array_equal(a.local_rot, b.local_rot)
+    assert not np.array_equal(out.bodies[0].local_rot[:10], own.bodies[0].local_rot[:10])
+
+
+@pytest.mark.parametrize("bad, match", [(dict(val_split="test"), "val_split"),
+                                        (dict(val_split="unused-grasps", hand_takes=6), "hand_takes below 6")])
+def test_validation_split_is_checked(bad, match):
+    with pytest.raises(ValueError, match=match):
+        LabelerTrainConfig(**bad)

@@ -22,6 +22,7 @@ import numpy as np
 from romo.eval.metrics import label_scores
 from romo.labeling.pipeline import LabelConfig, labels_from_confidences, network_confidences
 from romo.takes import RawTake
+from romo.train.split import TRAINING_GRASPS
 
 _FULL = LabelConfig()
 ABLATIONS = {
@@ -158,7 +159,6 @@ def held_out_takes(data_dir: pathlib.Path, profiles, n_takes: int, frames: int, 
 # side, as when they were first made: the count changes the random draws).
 SELECTION_SEEDS = (424242, 616161)
 SELECTION_FINGERS = {"grasps": 0.0, "procedural": 1.0}  # probability of procedural fingers
-TRAINING_GRASPS = 6  # ManipNet takes per side in the training split
 SELECTION_GRASPS = (0, 4)
 
 

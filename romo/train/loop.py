@@ -26,12 +26,14 @@ from romo.synth.takes import make_take
 from romo.labeling.hands import HandRig
 from romo.synth.corrupt import profile as corruption_profile
 from romo.train.batches import aligned_points, body_batch, hand_align_batch, hand_batch, sample_frames
-from romo.train.split import split
+from romo.train.split import TRAINING_GRASPS, split
 
 
 TASKS = ("aligner", "segmenter", "body", "hand", "hand_aligner", "labeler")
 # Tasks whose target is a rotation per sample (B, 3, 3) rather than a class per point.
 ROTATION_TASKS = ("aligner", "hand_aligner")
+# Where the validation takes come from (LabelerTrainConfig.val_split, validation_source).
+VAL_SPLITS = ("train", "unused-grasps", "held-out")
 N_LABELS = {"body": 53, "hand": 10, "labeler": 73}
 
 
@@ -85,7 +87,18 @@ class LabelerTrainConfig:
         blocks start as identities, _deeper); None: random initialisation.
     hand_takes, procedural_fingers, hand_mirror, finger_mix: where the fingers' motion
         comes from (TakeSource); the last two widen the training takes' finger poses
-        only: the validation takes keep the held-out split's own.
+        only: the validation takes keep the plain poses of their split's takes.
+    val_split: where the validation takes' motions come from (validation_source); the
+        validation is monitoring only (no checkpoint is chosen by it, and the weights do
+        not depend on it, so a run may resume with another):
+        "train": the training split's motions, in takes of their own seeds (new actors,
+            corruption and windows; the fingers move as the run's own: hand_takes and
+            procedural_fingers);
+        "unused-grasps": the training split's bodies, every hand moved by its ManipNet
+            takes beyond the first hand_takes (grasps the run never sees; needs
+            hand_takes < 6);
+        "held-out": the held-out split (what runs printed before this option; the split
+            is for the final figures, so choosing or stopping a run on it spends it).
     """
 
     task: str = "labeler"
@@ -120,6 +133,7 @@ class LabelerTrainConfig:
     align: str = "teacher"
     align_noise_deg: float = 4.0
     rotate: str = "frame"
+    val_split: str = "train"
     seed: int = 0
 
     def __post_init__(self):
@@ -146,6 +160,11 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.align_noise_deg: expected >= 0, got {self.align_noise_deg}")
         if self.align not in ("teacher", "none"):
             raise ValueError(f"LabelerTrainConfig.align: expected 'teacher' or 'none', got {self.align!r}")
+        if self.val_split not in VAL_SPLITS:
+            raise ValueError(f"LabelerTrainConfig.val_split: expected one of {VAL_SPLITS}, got {self.val_split!r}")
+        if self.val_split == "unused-grasps" and self.hand_takes >= TRAINING_GRASPS:
+            raise ValueError(f"LabelerTrainConfig.val_split 'unused-grasps': needs hand_takes below "
+                             f"{TRAINING_GRASPS} (the training split's ManipNet takes per side), got {self.hand_takes}")
 
 
 class TakeSource:
@@ -233,8 +252,24 @@ def _batch(source: TakeSource, cfg: LabelerTrainConfig, step: int, cache: dict):
     return tuple(torch.from_numpy(np.ascontiguousarray(a)) for a in arrays)
 
 
+def validation_source(data_dir: pathlib.Path, cfg: LabelerTrainConfig, max_bodies: int | None = None) -> TakeSource:
+    """The TakeSource of a run's validation takes (cfg.val_split). Their seeds are
+    (cfg.seed + 7919) * 1,000,003 + i (_validation_batch), never a training take's
+    cfg.seed * 1,000,003 + take id within a run of fewer than 7919 * 1,000,003 takes."""
+    common = dict(max_bodies=max_bodies, hand_placement=cfg.hand_placement)
+    if cfg.val_split == "held-out":
+        return TakeSource(data_dir, held_out=True, hand_takes=cfg.hand_takes,
+                          procedural_fingers=cfg.procedural_fingers, **common)
+    if cfg.val_split == "train":
+        return TakeSource(data_dir, held_out=False, hand_takes=cfg.hand_takes,
+                          procedural_fingers=cfg.procedural_fingers, **common)
+    source = TakeSource(data_dir, held_out=False, hand_takes=TRAINING_GRASPS, **common)
+    source.hands = {side: takes[cfg.hand_takes:] for side, takes in source.hands.items()}
+    return source
+
+
 def _validation_batch(source: TakeSource, cfg: LabelerTrainConfig, n_takes: int = 4):
-    """val_frames frames drawn from n_takes held-out takes (one take alone would hold one heading)."""
+    """val_frames frames drawn from n_takes validation takes (one take alone would hold one heading)."""
     per = max(1, cfg.val_frames // n_takes)
     val_cfg = dataclasses.replace(cfg, batch_frames=per, seed=cfg.seed + 7919)
     parts = [_batch(source, val_cfg, i * cfg.batches_per_take, {}) for i in range(n_takes)]
@@ -348,8 +383,9 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
                   max_bodies: int | None = None, log=print, progress_every: int = 100, stop_at: int | None = None) -> dict:
     """Trains the configured network (cfg.task) and returns the last metrics.
 
-    Logs a progress line every progress_every steps (0: none) and the held-out metrics
-    every cfg.val_every steps. stop_at: stop (with a checkpoint) after that step, as an
+    Logs a progress line every progress_every steps (0: none) and the validation metrics
+    (on cfg.val_split's takes, validation_source) every cfg.val_every steps.
+    stop_at: stop (with a checkpoint) after that step, as an
     interruption would; a later call resumes the same run.
 
     out_dir gets checkpoint.pt (resumed from when present and `resume`) and config.json.
@@ -363,7 +399,8 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     step, metrics = 0, {}
     if resume and ckpt.exists():
         state = torch.load(ckpt, weights_only=False)
-        if saved_config(state["config"]) != cfg:
+        # the validation does not touch the weights: a run may resume with another
+        if dataclasses.replace(saved_config(state["config"]), val_split=cfg.val_split) != cfg:
             raise ValueError(f"{ckpt}: was made with another configuration; use a new output folder or --no-resume")
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
@@ -392,9 +429,8 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     fingers = dict(hand_takes=cfg.hand_takes, procedural_fingers=cfg.procedural_fingers)
     source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement,
-                        hand_mirror=cfg.hand_mirror, finger_mix=cfg.finger_mix, **fingers)  # validation: as evaluated
-    val_source = TakeSource(data_dir, held_out=True, max_bodies=max_bodies, hand_placement=cfg.hand_placement, **fingers)
-    val_batch = _validation_batch(val_source, cfg)
+                        hand_mirror=cfg.hand_mirror, finger_mix=cfg.finger_mix, **fingers)
+    val_batch = _validation_batch(validation_source(data_dir, cfg, max_bodies), cfg)
     cache: dict = {}
     t0, start = time.perf_counter(), step
     last = cfg.steps if stop_at is None else min(cfg.steps, stop_at)
@@ -417,7 +453,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
             metrics = {"step": step, "loss": float(loss.detach()), **_validate(model, val_batch, cfg),
                        "steps_per_s": (step - start) / max(time.perf_counter() - t0, 1e-9)}
             shown = " ".join(f"{k} {v:.4g}" for k, v in metrics.items() if k.startswith("val_"))
-            log(f"step {step}/{cfg.steps} loss {metrics['loss']:.4f} held-out {shown}")
+            log(f"step {step}/{cfg.steps} loss {metrics['loss']:.4f} {cfg.val_split} {shown}")
         if step % cfg.checkpoint_every == 0 or step == last:
             save_checkpoint(ckpt, model, opt, schedule, step, cfg, metrics)
     return metrics

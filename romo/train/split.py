@@ -15,6 +15,7 @@ import re
 HELD_OUT_BANDAI_STYLES = ("old", "proud")
 HELD_OUT_BANDAI_CONTENTS = ("dance-short",)
 HELD_OUT_MANIPNET_TAKES = ("teapot3", "wineglass3")
+TRAINING_GRASPS = 6  # ManipNet takes per hand side left to the training split (8 in the data)
 
 _BANDAI = re.compile(r"^dataset-1_(?P<content>.+)_(?P<style>[a-z-]+)_(?P<id>\d+)\.bvh$")
 _MANIPNET = re.compile(r"^(?P<take>.+)_(?P<side>left|right)Hand\.bvh$")
