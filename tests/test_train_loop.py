@@ -288,3 +288,22 @@ def test_validation_sources_keep_to_their_split(shared_data):
 def test_validation_split_is_checked(bad, match):
     with pytest.raises(ValueError, match=match):
         LabelerTrainConfig(**bad)
+
+
+@pytest.mark.shared_data
+def test_take_source_hand_take_ranges(shared_data):
+    import numpy as np
+
+    from romo.train.loop import TakeSource
+
+    six = TakeSource(shared_data, held_out=False, max_bodies=1, hand_takes=6)
+    middle = TakeSource(shared_data, held_out=False, max_bodies=1, hand_takes=(2, 5))
+    for side in ("left", "right"):
+        assert len(middle.hands[side]) == 3
+        for a, b in zip(middle.hands[side], six.hands[side][2:5], strict=True):
+            np.testing.assert_array_equal(a.local_rot, b.local_rot)
+    for bad in ((3, 3), (-1, 2), (2,)):
+        with pytest.raises(ValueError, match="hand_takes expected"):
+            TakeSource(shared_data, held_out=False, max_bodies=1, hand_takes=bad)
+    with pytest.raises(ValueError, match="starts past the split's 2 ManipNet takes"):
+        TakeSource(shared_data, held_out=True, max_bodies=1, hand_takes=(2, 4))

@@ -191,11 +191,9 @@ def _selection_source(data_dir: pathlib.Path, fingers: str, grasps: tuple[int, i
     the motions takes seconds; TakeSource.take is a pure function of its seed)."""
     from romo.train.loop import TakeSource
 
-    source = TakeSource(data_dir, held_out=False, hand_takes=TRAINING_GRASPS,
-                        procedural_fingers=SELECTION_FINGERS[fingers])
-    if fingers == "grasps":  # the procedural sets keep all six: their draws are as they were made
-        source.hands = {side: takes[grasps[0]:grasps[1]] for side, takes in source.hands.items()}
-    return source
+    # the procedural sets keep all six grasps: their draws are as they were made
+    return TakeSource(data_dir, held_out=False, hand_takes=grasps if fingers == "grasps" else TRAINING_GRASPS,
+                      procedural_fingers=SELECTION_FINGERS[fingers])
 
 
 def full_labels(model, takes, parts: np.ndarray) -> list[np.ndarray]:

@@ -171,18 +171,22 @@ class TakeSource:
     """Synthetic takes from the training (or held-out) motions of the shared data."""
 
     def __init__(self, data_dir: pathlib.Path, held_out: bool, max_bodies: int | None = None,
-                 hand_placement: float | None = None, hand_takes: int = 4, procedural_fingers: float = 0.0,
-                 hand_mirror: bool = False, finger_mix: float = 0.0):
-        """hand_takes: how many ManipNet takes per hand side to draw fingers from (the
-        first of the split's, by name; the held-out split has 2, the training split 6);
+                 hand_placement: float | None = None, hand_takes: int | tuple[int, int] = 4,
+                 procedural_fingers: float = 0.0, hand_mirror: bool = False, finger_mix: float = 0.0):
+        """hand_takes: the ManipNet takes per hand side to draw fingers from, in name order:
+        n, the split's first n (at most as many as it has: the held-out split has 2, the
+        training split 6), or a range (a, b), its takes a..b-1 (at least one of them there);
         procedural_fingers: the probability that a hand moves by
         romo.synth.motion.procedural_fingers instead (per take and side);
         hand_mirror: each side also draws from the other side's takes, mirrored
         (romo.synth.motion.mirror); finger_mix: the probability that a hand moved by a
         take has each finger start at a frame of its own (romo.synth.motion.mix_fingers).
         The last two are for training: they widen the finger poses seen."""
-        if hand_takes < 1:
-            raise ValueError(f"TakeSource: hand_takes expected >= 1, got {hand_takes}")
+        takes = (0, hand_takes) if np.ndim(hand_takes) == 0 else tuple(hand_takes)
+        if len(takes) != 2 or not 0 <= takes[0] < takes[1]:
+            raise ValueError(f"TakeSource: hand_takes expected a count >= 1 or a range (a, b) with 0 <= a < b, "
+                             f"got {hand_takes!r}")
+        first, last = takes
         if not 0 <= procedural_fingers <= 1:
             raise ValueError(f"TakeSource: procedural_fingers expected a probability in [0, 1], got {procedural_fingers}")
         if not 0 <= finger_mix <= 1:
@@ -203,8 +207,12 @@ class TakeSource:
         if not body_files:
             raise ValueError(f"no body motions found under {data_dir / 'motion' / 'bandai1'}")
         self.bodies = [retarget(read_bvh(p), sk, BANDAI_TO_SMPLH) for p in body_files]
-        hand_files = {side: [p for p in chosen if p.parent.name == "manipnet_hands"
-                             and p.name.endswith(f"_{side}Hand.bvh")][:hand_takes] for side in ("left", "right")}
+        split_hands = {side: [p for p in chosen if p.parent.name == "manipnet_hands"
+                              and p.name.endswith(f"_{side}Hand.bvh")] for side in ("left", "right")}
+        if first > 0 and any(len(files) <= first for files in split_hands.values()):
+            raise ValueError(f"TakeSource: hand_takes {hand_takes!r} starts past the split's "
+                             f"{min(len(f) for f in split_hands.values())} ManipNet takes per side")
+        hand_files = {side: files[first:last] for side, files in split_hands.items()}
         # only the takes kept are read and retargeted
         self.hands = {side: [retarget(read_bvh(p, unit="m"), sk, manipnet_map(side)) for p in files]
                       for side, files in hand_files.items()}
@@ -257,15 +265,10 @@ def validation_source(data_dir: pathlib.Path, cfg: LabelerTrainConfig, max_bodie
     (cfg.seed + 7919) * 1,000,003 + i (_validation_batch), never a training take's
     cfg.seed * 1,000,003 + take id within a run of fewer than 7919 * 1,000,003 takes."""
     common = dict(max_bodies=max_bodies, hand_placement=cfg.hand_placement)
-    if cfg.val_split == "held-out":
-        return TakeSource(data_dir, held_out=True, hand_takes=cfg.hand_takes,
-                          procedural_fingers=cfg.procedural_fingers, **common)
-    if cfg.val_split == "train":
-        return TakeSource(data_dir, held_out=False, hand_takes=cfg.hand_takes,
-                          procedural_fingers=cfg.procedural_fingers, **common)
-    source = TakeSource(data_dir, held_out=False, hand_takes=TRAINING_GRASPS, **common)
-    source.hands = {side: takes[cfg.hand_takes:] for side, takes in source.hands.items()}
-    return source
+    if cfg.val_split == "unused-grasps":
+        return TakeSource(data_dir, held_out=False, hand_takes=(cfg.hand_takes, TRAINING_GRASPS), **common)
+    return TakeSource(data_dir, held_out=cfg.val_split == "held-out", hand_takes=cfg.hand_takes,
+                      procedural_fingers=cfg.procedural_fingers, **common)
 
 
 def _validation_batch(source: TakeSource, cfg: LabelerTrainConfig, n_takes: int = 4):
@@ -427,9 +430,9 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
             raise ValueError(f"{cfg.init_from}: its weights do not fit this network ({str(e).splitlines()[0]})") from None
         log(f"initialised from {cfg.init_from} (step {init.get('step')})")
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
-    fingers = dict(hand_takes=cfg.hand_takes, procedural_fingers=cfg.procedural_fingers)
     source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement,
-                        hand_mirror=cfg.hand_mirror, finger_mix=cfg.finger_mix, **fingers)
+                        hand_takes=cfg.hand_takes, procedural_fingers=cfg.procedural_fingers,
+                        hand_mirror=cfg.hand_mirror, finger_mix=cfg.finger_mix)
     val_batch = _validation_batch(validation_source(data_dir, cfg, max_bodies), cfg)
     cache: dict = {}
     t0, start = time.perf_counter(), step
