@@ -62,6 +62,23 @@ def test_exact_ties_go_to_the_lower_index(rng, dtype):
         np.testing.assert_array_equal(d, ref_d.astype(dtype))
 
 
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_every_k_against_naive_with_ties(rng, dtype):
+    # The selection bounds the k-th distance by the largest of k chunk minima: exercise
+    # every k from 1 past m (chunks of one, uneven last chunks, k > m), rows with many
+    # exact ties at the bound (coordinates on a coarse grid) and all-equal rows.
+    x = rng.integers(0, 3, size=(4, 23, 3)).astype(dtype)
+    x[3] = 1.0  # every distance 0
+    counts = np.array([23, 17, 5, 23])
+    wide = np.concatenate([x, np.zeros(x.shape[:2] + (4,), dtype)], -1)
+    for k in range(1, 26):
+        ref_idx, ref_d = knn_naive(x, k, counts)
+        for fn, data in ((knn_positions, x), (knn_features, wide)):
+            idx, d = fn(data, k, counts)
+            np.testing.assert_array_equal(idx, ref_idx, err_msg=f"{fn.__name__} k={k}")
+            np.testing.assert_array_equal(d, ref_d.astype(dtype), err_msg=f"{fn.__name__} k={k}")
+
+
 def test_rank_zero_is_the_point_itself(rng):
     x = rng.normal(size=(3, 12, 3)).astype(np.float32)
     for fn in (knn_positions, knn_features):
@@ -132,6 +149,9 @@ def test_distance_descriptors_match_naive(rng, dtype, rtol):
     out = distance_descriptors(x, 8, q, counts)
     assert out.dtype == dtype and out.shape == (12, 20, 15)
     np.testing.assert_allclose(out, distance_descriptors_naive(np.nan_to_num(x), 8, q, counts), rtol=rtol, atol=1e-6)
+    # Exact ties among the distances (a coarse grid) change no order statistic.
+    grid = rng.integers(0, 3, size=(3, 20, 3)).astype(dtype)
+    np.testing.assert_allclose(distance_descriptors(grid, 8, q), distance_descriptors_naive(grid, 8, q), rtol=rtol, atol=1e-6)
 
 
 def test_distance_descriptors_are_invariant_and_agree_with_the_torch_path(rng):
