@@ -37,27 +37,46 @@ void write_row(std::vector<std::pair<T, int64_t>>& cand, int64_t k, int64_t* idx
   }
 }
 
-// Scratch space of smallest_k and sorted_by_rank, sized once per frame.
+// Scratch space of smallest_k and sort_by_value_index, sized once per frame: the
+// values and indices to sort, then the same sorted.
 template <class T>
 struct RankScratch {
   std::vector<T> value, ranked_value;
   std::vector<int64_t> index, ranked_index;
+  std::vector<std::pair<T, int64_t>> pairs;  // for rows over kRankSortMax
   explicit RankScratch(int64_t m) : value(m), ranked_value(m), index(m), ranked_index(m) {}
 };
 
-// Ranks of v[0..c) by (value, index): rank[a] = #{b < a : v[b] <= v[a]} + #{b > a : v[b] < v[a]},
-// a permutation of 0..c-1; out_value[rank[a]] = v[a] and out_index[rank[a]] = index[a].
-// The counting has no branches and vectorises: for c = 79 it sorts 3.8x faster than
-// std::sort (one core of the development machine), O(c^2) work notwithstanding.
+// Rows up to this long are sorted by rank counting, longer ones by std::sort: the
+// counting's O(c^2) work overtakes std::sort's between 256 and 512 elements (one core
+// of the development machine).
+constexpr int64_t kRankSortMax = 256;
+
+// Sorts scratch.value[0..c) and scratch.index[0..c) together, ascending by (value,
+// position), into scratch.ranked_value and scratch.ranked_index. Up to kRankSortMax
+// elements, each one's rank is counted: #{b < a : v[b] <= v[a]} + #{b > a : v[b] < v[a]},
+// a permutation of 0..c-1. The counting has no branches and vectorises: for c = 79 it
+// sorts 3.8x faster than std::sort (one core of the development machine).
 template <class T>
-void sorted_by_rank(const T* v, const int64_t* index, int64_t c, T* out_value, int64_t* out_index) {
+void sort_by_value_index(RankScratch<T>& scratch, int64_t c) {
+  const T* v = scratch.value.data();
+  if (c > kRankSortMax) {
+    scratch.pairs.resize(c);
+    for (int64_t a = 0; a < c; ++a) scratch.pairs[a] = {v[a], a};
+    std::sort(scratch.pairs.begin(), scratch.pairs.end());
+    for (int64_t r = 0; r < c; ++r) {
+      scratch.ranked_value[r] = scratch.pairs[r].first;
+      scratch.ranked_index[r] = scratch.index[scratch.pairs[r].second];
+    }
+    return;
+  }
   for (int64_t a = 0; a < c; ++a) {
     const T x = v[a];
     int32_t rank = 0;  // 32-bit counters: twice the lanes of 64-bit ones
     for (int64_t b = 0; b < a; ++b) rank += (v[b] <= x) ? 1 : 0;
     for (int64_t b = a + 1; b < c; ++b) rank += (v[b] < x) ? 1 : 0;
-    out_value[rank] = x;
-    out_index[rank] = index[a];
+    scratch.ranked_value[rank] = x;
+    scratch.ranked_index[rank] = scratch.index[a];
   }
 }
 
@@ -84,8 +103,7 @@ void smallest_k(const T* row, int64_t m, int64_t kk, T* best_d, int64_t* best_i,
     scratch.index[kept] = j;
     kept += (row[j] <= bound) ? 1 : 0;
   }
-  sorted_by_rank(scratch.value.data(), scratch.index.data(), kept, scratch.ranked_value.data(),
-                 scratch.ranked_index.data());
+  sort_by_value_index(scratch, kept);
   std::copy(scratch.ranked_value.begin(), scratch.ranked_value.begin() + kk, best_d);
   std::copy(scratch.ranked_index.begin(), scratch.ranked_index.begin() + kk, best_i);
 }
@@ -264,9 +282,7 @@ void distance_descriptors(const T* points, int64_t B, int64_t n, const int64_t* 
       if (c == 0) continue;
       for (int64_t j = 0, s = 0; j < m; ++j)
         if (j != i) scratch.value[s++] = D[i * m + j];
-      // Equal distances may take either order: only the values are kept.
-      sorted_by_rank(scratch.value.data(), scratch.index.data(), c, scratch.ranked_value.data(),
-                     scratch.ranked_index.data());
+      sort_by_value_index(scratch, c);  // only the values are read
       for (int64_t s = 0; s < std::min(n_neighbours, c); ++s) o[1 + s] = others[s];
       const int64_t top = c - 1;
       for (int64_t q = 0; q < n_quantiles; ++q) {

@@ -46,6 +46,24 @@ def test_large_frames_match_naive(rng):
     counts = np.array([400, 257, 161, 160])
     idx, d = knn_positions(x, 12, counts)
     check_against_naive(idx, d, x, 12, counts, 1e-12)
+    # Feature rows past 256 candidates are sorted by std::sort rather than by rank
+    # counting: all-equal rows keep every point as a candidate.
+    wide = np.concatenate([x, np.zeros((4, 400, 5))], -1)
+    wide[1] = 0.5
+    idx, d = knn_features(wide, 12, counts)
+    check_against_naive(idx, d, wide, 12, counts, 1e-12)
+    ref_idx, _ = knn_naive(wide[1:2], 12, counts[1:2])
+    np.testing.assert_array_equal(idx[1:2], ref_idx)
+
+
+@pytest.mark.parametrize("dtype, rtol", [(np.float32, 1e-5), (np.float64, 1e-12)])
+def test_distance_descriptors_of_large_frames_match_naive(rng, dtype, rtol):
+    # Over 257 points a frame the distances are sorted by std::sort, below by rank counting.
+    x = rng.normal(size=(2, 300, 3)).astype(dtype)
+    counts = np.array([300, 258])
+    q = (0.1, 0.5, 0.9, 1.0)
+    np.testing.assert_allclose(distance_descriptors(x, 8, q, counts), distance_descriptors_naive(x, 8, q, counts),
+                               rtol=rtol, atol=1e-6)
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
