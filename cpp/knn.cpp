@@ -37,7 +37,7 @@ void write_row(std::vector<std::pair<T, int64_t>>& cand, int64_t k, int64_t* idx
   }
 }
 
-// Scratch space of smallest_k and sort_by_value_index, sized once per frame: the
+// Scratch space of nearest_row and sort_by_value_index, sized once per frame: the
 // values and indices to sort, then the same sorted.
 template <class T>
 struct RankScratch {
@@ -80,15 +80,17 @@ void sort_by_value_index(RankScratch<T>& scratch, int64_t c) {
   }
 }
 
-// The kk smallest (1 <= kk <= m) of row[0..m) by (value, index), ascending, into best_d /
-// best_i. The largest of the minima of kk disjoint chunks of the row bounds the kk-th
-// smallest from above (those minima are kk distinct elements), so only the elements
-// <= that bound (about half the row for k = 16 of 80) can rank below kk, and among
-// themselves they rank as in the whole row (every element left out is larger).
-// 3.2x faster than inserting each newcomer into a sorted buffer of kk (k = 16 of 80,
-// one core of the development machine), whose branches mispredicted.
+// One row of the neighbour rule (knn.h) from the m >= 1 squared distances row[0..m):
+// the kk = min(k, m) smallest by (value, index), ascending, into idx[0..k) and
+// dist2[0..k), the last repeated past kk. The largest of the minima of kk disjoint
+// chunks of the row bounds the kk-th smallest from above (those minima are kk distinct
+// elements), so only the elements <= that bound (about half the row for k = 16 of 80)
+// can rank below kk, and among themselves they rank as in the whole row (every element
+// left out is larger). 3.2x faster than inserting each newcomer into a sorted buffer of
+// kk (k = 16 of 80, one core of the development machine), whose branches mispredicted.
 template <class T>
-void smallest_k(const T* row, int64_t m, int64_t kk, T* best_d, int64_t* best_i, RankScratch<T>& scratch) {
+void nearest_row(const T* row, int64_t m, int64_t k, RankScratch<T>& scratch, int64_t* idx, T* dist2) {
+  const int64_t kk = std::min(k, m);
   const int64_t chunk = m / kk;
   T bound = -std::numeric_limits<T>::infinity();
   for (int64_t c = 0; c < kk; ++c) {
@@ -104,16 +106,9 @@ void smallest_k(const T* row, int64_t m, int64_t kk, T* best_d, int64_t* best_i,
     kept += (row[j] <= bound) ? 1 : 0;
   }
   sort_by_value_index(scratch, kept);
-  std::copy(scratch.ranked_value.begin(), scratch.ranked_value.begin() + kk, best_d);
-  std::copy(scratch.ranked_index.begin(), scratch.ranked_index.begin() + kk, best_i);
-}
-
-// One row of the neighbour rule from the kk = min(k, m) nearest, ascending.
-template <class T>
-void write_sorted_row(const T* best_d, const int64_t* best_i, int64_t kk, int64_t k, int64_t* idx, T* dist2) {
   for (int64_t s = 0; s < k; ++s) {
-    idx[s] = best_i[std::min(s, kk - 1)];
-    dist2[s] = best_d[std::min(s, kk - 1)];
+    idx[s] = scratch.ranked_index[std::min(s, kk - 1)];
+    dist2[s] = scratch.ranked_value[std::min(s, kk - 1)];
   }
 }
 
@@ -142,9 +137,7 @@ void knn_positions(const T* points, int64_t B, int64_t n, const int64_t* counts,
     if (m == 0) continue;
     if (m <= kBruteForceMax) {
       const T* P = points + b * n * 3;
-      const int64_t kk = std::min(k, m);
-      std::vector<T> row(m), best_d(kk);
-      std::vector<int64_t> best_i(kk);
+      std::vector<T> row(m);
       RankScratch<T> scratch(m);
       for (int64_t i = 0; i < m; ++i) {
         const T* x = P + 3 * i;
@@ -152,8 +145,7 @@ void knn_positions(const T* points, int64_t B, int64_t n, const int64_t* counts,
           const T dx = x[0] - P[3 * j], dy = x[1] - P[3 * j + 1], dz = x[2] - P[3 * j + 2];
           row[j] = dx * dx + dy * dy + dz * dz;
         }
-        smallest_k(row.data(), m, kk, best_d.data(), best_i.data(), scratch);
-        write_sorted_row(best_d.data(), best_i.data(), kk, k, idx_b + i * k, d_b + i * k);
+        nearest_row(row.data(), m, k, scratch, idx_b + i * k, d_b + i * k);
       }
       continue;
     }
@@ -194,14 +186,8 @@ void knn_features(const T* features, int64_t B, int64_t n, int64_t d, const int6
       D(i, i) = 0;
       for (int64_t j = i + 1; j < m; ++j) D(i, j) = D(j, i) = (X.row(i) - X.row(j)).squaredNorm();
     }
-    const int64_t kk = std::min(k, m);
-    std::vector<T> best_d(kk);
-    std::vector<int64_t> best_i(kk);
     RankScratch<T> scratch(m);
-    for (int64_t i = 0; i < m; ++i) {
-      smallest_k(D.data() + i * m, m, kk, best_d.data(), best_i.data(), scratch);
-      write_sorted_row(best_d.data(), best_i.data(), kk, k, idx_b + i * k, d_b + i * k);
-    }
+    for (int64_t i = 0; i < m; ++i) nearest_row(D.data() + i * m, m, k, scratch, idx_b + i * k, d_b + i * k);
   }
 }
 
