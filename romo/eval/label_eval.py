@@ -153,7 +153,7 @@ def held_out_takes(data_dir: pathlib.Path, profiles, n_takes: int, frames: int, 
     return source.template, {p: [source.take(seed + i, p, frames) for i in range(n_takes)] for p in profiles}
 
 
-# The training-split sets every release since the eleventh was chosen on (romo/models/README.md):
+# The training-split sets every release since the eleventh was chosen on (docs/model_history.md):
 # takes seed + i, production and grab alternating, fingers from the first four ManipNet
 # grasps per side or procedural (the procedural sets drawn with all six grasp takes per
 # side, as when they were first made: the count changes the random draws).
