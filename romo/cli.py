@@ -76,7 +76,8 @@ def _train(args: argparse.Namespace) -> int:
                              body_finger_share=args.body_finger_share, hand_wrist_share=args.hand_wrist_share,
                              hand_ghost_share=args.hand_ghost_share, hand_wrist_labels=args.hand_wrist_labels,
                              hand_takes=args.hand_takes, procedural_fingers=args.procedural_fingers,
-                             hand_mirror=args.hand_mirror, finger_mix=args.finger_mix, val_split=args.val_split)
+                             hand_mirror=args.hand_mirror, finger_mix=args.finger_mix,
+                             finger_flex_deg=args.finger_flex_deg, val_split=args.val_split)
     metrics = train_labeler(cfg, data, pathlib.Path(args.out), resume=not args.no_resume)
     print(f"done: {metrics}")
     return 0
@@ -338,6 +339,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fingers also move by the other side's ManipNet takes, mirrored")
     train.add_argument("--finger-mix", type=float, default=0.0,
                        help="probability that a hand moved by a take has each finger start at a frame of its own")
+    train.add_argument("--finger-flex-deg", type=float, default=0.0,
+                       help="largest extra flexion, degrees, of the fingers of a hand moved by a take "
+                       "(romo.synth.motion.flex_fingers: a grip offset for the hand plus half that per joint)")
     train.add_argument("--init-from", help="start from this checkpoint's weights (same task and size), or from the "
                        "task's net of a labeling model such as romo/models/labeler_default.pt: fine-tuning")
     train.add_argument("--hand-frame", default="wrist", choices=["wrist", "own", "body"],

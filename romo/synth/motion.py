@@ -227,6 +227,37 @@ def mix_fingers(motion: Motion, hand: Motion, skeleton: Skeleton, side: str, rng
     return Motion(rot, motion.root_trans, motion.rate)
 
 
+def flex_axis(finger: str, side: str) -> np.ndarray:
+    """The axis (in the joint's rest frame, unit) that flexes `finger` ("index", ...,
+    "thumb") of `side` for the default template's flat T-pose hands: across the palm (Y,
+    its sign by side) for the four fingers, the thumb's own oblique axis for the thumb."""
+    s = 1.0 if side == "left" else -1.0
+    axis = np.array([0.0, s, 0.0]) if finger != "thumb" else np.array([s * 0.5, s * 0.5, -0.7])
+    return axis / np.linalg.norm(axis)
+
+
+def flex_fingers(motion: Motion, skeleton: Skeleton, side: str, rng: np.random.Generator,
+                 max_deg: float) -> Motion:
+    """`motion` with every finger joint of `side` flexed by a constant extra angle: one grip
+    offset drawn uniformly in [-max_deg, max_deg] for the whole hand plus a joint's own in
+    [-max_deg / 2, max_deg / 2] (degrees, positive closes the hand), about that finger's
+    flexion axis (flex_axis) after the joint's own rotation. A captured grasp thus holds a
+    wider or narrower object than it did, the fingers still moving as captured.
+    motion: a Motion of `skeleton` (local_rot (T, K, 3, 3)); the result has its frames,
+    rate and root translation (metres)."""
+    if not max_deg >= 0:
+        raise ValueError(f"flex_fingers: max_deg expected >= 0 degrees, got {max_deg}")
+    rot = motion.local_rot.copy()
+    grip = rng.uniform(-max_deg, max_deg)
+    for joints in finger_groups(skeleton, side):
+        finger = skeleton.names[joints[0]][len(side) + 1:-1]  # "left_index1" -> "index"
+        axis = flex_axis(finger, side)
+        ang = np.deg2rad(grip + rng.uniform(-max_deg / 2, max_deg / 2, len(joints)))
+        offsets = kernels.twist_rotation(axis, np.stack([np.cos(ang), np.sin(ang)], -1))
+        rot[:, joints] = rot[:, joints] @ offsets.astype(rot.dtype)
+    return Motion(rot, motion.root_trans, motion.rate)
+
+
 def combine(body: Motion, skeleton: Skeleton, left: Motion | None = None, right: Motion | None = None,
             rng: np.random.Generator | None = None) -> Motion:
     """Body motion with the finger rotations of hand motions (resampled to the body's rate,
@@ -280,7 +311,7 @@ def procedural_fingers(skeleton: Skeleton, n_frames: int, rate: float, rng: np.r
             spread = np.deg2rad(rng.uniform(-8, 8)) * (1 - frac) if finger != "thumb" else np.zeros_like(t)
             for seg in range(3):
                 ang = np.deg2rad(FLEX_LIMITS[finger][seg]) * frac * rng.uniform(0.85, 1.0)
-                axis = np.array([0.0, s, 0.0]) if finger != "thumb" else np.array([s * 0.5, s * 0.5, -0.7])
+                axis = flex_axis(finger, side)
                 R = kernels.twist_rotation(axis, np.stack([np.cos(ang), np.sin(ang)], -1))
                 if seg == 0 and finger != "thumb":
                     R = kernels.twist_rotation(np.array([0.0, 0.0, 1.0]), np.stack([np.cos(spread), np.sin(spread)], -1)) @ R
@@ -290,14 +321,17 @@ def procedural_fingers(skeleton: Skeleton, n_frames: int, rate: float, rng: np.r
 
 def random_full_body_motion(skeleton: Skeleton, bodies: list[Motion], hands: dict[str, list[Motion]],
                             rng: np.random.Generator, rate: float = 120.0, speed_range=(0.8, 1.25),
-                            mirror_p: float = 0.5, procedural_share: float = 0.0, finger_mix: float = 0.0) -> Motion:
+                            mirror_p: float = 0.5, procedural_share: float = 0.0, finger_mix: float = 0.0,
+                            finger_flex_deg: float = 0.0) -> Motion:
     """One training motion: a random body take (mirrored with probability `mirror_p`, played at a
     random speed in `speed_range`, resampled to `rate`) with random hand takes for its fingers
     (hands[side] lists retargeted hand motions; an empty list means procedural fingers).
     procedural_share: the probability that a side with hand takes moves procedurally
     all the same (drawn per side after the takes, so that 0 leaves the draws as they were).
     finger_mix: the probability that a side moved by a hand take has each finger start at
-    a frame of its own (mix_fingers; drawn last, so that 0 leaves the draws as they were)."""
+    a frame of its own (mix_fingers; drawn after the takes, so that 0 leaves the draws as
+    they were). finger_flex_deg: the largest extra flexion (degrees) of a side moved by a
+    hand take (flex_fingers; drawn last, so that 0 leaves the draws as they were)."""
     if not bodies:
         raise ValueError("random_full_body_motion: no body motions to draw from")
     body = bodies[int(rng.integers(len(bodies)))]
@@ -320,4 +354,8 @@ def random_full_body_motion(skeleton: Skeleton, bodies: list[Motion], hands: dic
         for side in ("left", "right"):
             if picked[side] is not None and rng.random() < finger_mix:
                 out = mix_fingers(out, picked[side], skeleton, side, rng)
+    if finger_flex_deg > 0:
+        for side in ("left", "right"):
+            if picked[side] is not None:
+                out = flex_fingers(out, skeleton, side, rng, finger_flex_deg)
     return out

@@ -85,8 +85,8 @@ class LabelerTrainConfig:
     init_from: a `romo train` checkpoint of the same task and network size whose weights
         start this run (fine-tuning), or of the same width and a smaller depth (the added
         blocks start as identities, _deeper); None: random initialisation.
-    hand_takes, procedural_fingers, hand_mirror, finger_mix: where the fingers' motion
-        comes from (TakeSource); the last two widen the training takes' finger poses
+    hand_takes, procedural_fingers, hand_mirror, finger_mix, finger_flex_deg: where the
+        fingers' motion comes from (TakeSource); the last three widen the training takes' finger poses
         only: the validation takes keep the plain poses of their split's takes.
     val_split: where the validation takes' motions come from (validation_source); the
         validation is monitoring only (no checkpoint is chosen by it, and the weights do
@@ -123,6 +123,7 @@ class LabelerTrainConfig:
     procedural_fingers: float = 0.0
     hand_mirror: bool = False
     finger_mix: float = 0.0
+    finger_flex_deg: float = 0.0
     init_from: str | None = None
     profile: str = "production"
     frames_per_take: int = 600
@@ -149,8 +150,9 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.rotate: expected 'take', 'frame' or 'none', got {self.rotate!r}")
         if self.hand_frame not in ("wrist", "own", "body"):
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
-        if not self.hand_noise_deg >= 0:
-            raise ValueError(f"LabelerTrainConfig.hand_noise_deg: expected >= 0, got {self.hand_noise_deg}")
+        for name in ("hand_noise_deg", "finger_flex_deg"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"LabelerTrainConfig.{name}: expected >= 0 degrees, got {getattr(self, name)}")
         for name in ("body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers", "finger_mix"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected a share in [0, 1], got {getattr(self, name)}")
@@ -172,7 +174,8 @@ class TakeSource:
 
     def __init__(self, data_dir: pathlib.Path, held_out: bool, max_bodies: int | None = None,
                  hand_placement: float | None = None, hand_takes: int | tuple[int, int] = 4,
-                 procedural_fingers: float = 0.0, hand_mirror: bool = False, finger_mix: float = 0.0):
+                 procedural_fingers: float = 0.0, hand_mirror: bool = False, finger_mix: float = 0.0,
+                 finger_flex_deg: float = 0.0):
         """hand_takes: the ManipNet takes per hand side to draw fingers from, in name order:
         n, the split's first n (at most as many as it has: the held-out split has 2, the
         training split 6), or a range (a, b), its takes a..b-1 (at least one of them there);
@@ -180,8 +183,10 @@ class TakeSource:
         romo.synth.motion.procedural_fingers instead (per take and side);
         hand_mirror: each side also draws from the other side's takes, mirrored
         (romo.synth.motion.mirror); finger_mix: the probability that a hand moved by a
-        take has each finger start at a frame of its own (romo.synth.motion.mix_fingers).
-        The last two are for training: they widen the finger poses seen."""
+        take has each finger start at a frame of its own (romo.synth.motion.mix_fingers);
+        finger_flex_deg: the largest extra flexion (degrees) of each hand moved by a take
+        (romo.synth.motion.flex_fingers). The last three are for training: they widen the
+        finger poses seen."""
         takes = (0, hand_takes) if np.ndim(hand_takes) == 0 else tuple(hand_takes)
         if len(takes) != 2 or not 0 <= takes[0] < takes[1]:
             raise ValueError(f"TakeSource: hand_takes expected a count >= 1 or a range (a, b) with 0 <= a < b, "
@@ -191,8 +196,11 @@ class TakeSource:
             raise ValueError(f"TakeSource: procedural_fingers expected a probability in [0, 1], got {procedural_fingers}")
         if not 0 <= finger_mix <= 1:
             raise ValueError(f"TakeSource: finger_mix expected a probability in [0, 1], got {finger_mix}")
+        if not finger_flex_deg >= 0:
+            raise ValueError(f"TakeSource: finger_flex_deg expected >= 0 degrees, got {finger_flex_deg}")
         self.procedural_fingers = procedural_fingers
         self.finger_mix = finger_mix
+        self.finger_flex_deg = finger_flex_deg
         self.template = default_template()
         if hand_placement is not None:
             var = dataclasses.replace(self.template.variation, hand_placement=hand_placement)
@@ -226,7 +234,8 @@ class TakeSource:
         """A SynthTake of at most n_frames from a random full-body motion, reproducible from seed."""
         rng = np.random.default_rng(seed)
         motion = random_full_body_motion(self.template.skeleton, self.bodies, self.hands, rng,
-                                         procedural_share=self.procedural_fingers, finger_mix=self.finger_mix)
+                                         procedural_share=self.procedural_fingers, finger_mix=self.finger_mix,
+                                         finger_flex_deg=self.finger_flex_deg)
         if motion.n_frames > n_frames:
             start = int(rng.integers(0, motion.n_frames - n_frames + 1))
             motion = dataclasses.replace(motion, local_rot=motion.local_rot[start:start + n_frames],
@@ -432,7 +441,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     (out_dir / "config.json").write_text(json.dumps(dataclasses.asdict(cfg), indent=1))
     source = TakeSource(data_dir, held_out=False, max_bodies=max_bodies, hand_placement=cfg.hand_placement,
                         hand_takes=cfg.hand_takes, procedural_fingers=cfg.procedural_fingers,
-                        hand_mirror=cfg.hand_mirror, finger_mix=cfg.finger_mix)
+                        hand_mirror=cfg.hand_mirror, finger_mix=cfg.finger_mix, finger_flex_deg=cfg.finger_flex_deg)
     val_batch = _validation_batch(validation_source(data_dir, cfg, max_bodies), cfg)
     cache: dict = {}
     t0, start = time.perf_counter(), step
