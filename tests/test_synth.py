@@ -149,6 +149,59 @@ def test_mix_fingers_plays_each_finger_from_its_own_start(template):
     assert np.array_equal(out.local_rot[:, others], body.local_rot[:, others])
 
 
+def test_flex_fingers_turns_each_finger_joint_about_its_flexion_axis(template):
+    from romo.synth.motion import finger_groups, flex_axis, flex_fingers, procedural_fingers
+
+    sk = template.skeleton
+    T = 40
+    base = procedural_fingers(sk, T, 120.0, np.random.default_rng(5))
+    rot = np.tile(np.eye(3, dtype=np.float32), (T, sk.n_joints, 1, 1))
+    rot[:, finger_joint_indices(sk, "left")] = base[:, :15]
+    rot[:, finger_joint_indices(sk, "right")] = base[:, 15:]
+    motion = Motion(rot, np.zeros((T, 3), np.float32), 120.0)
+    out = flex_fingers(motion, sk, "left", np.random.default_rng(2), 20.0)
+    # the other hand and the body keep their rotations; the motion itself is untouched
+    others = np.setdiff1d(np.arange(sk.n_joints), finger_joint_indices(sk, "left"))
+    assert np.array_equal(out.local_rot[:, others], rot[:, others])
+    assert np.array_equal(motion.local_rot, rot) and np.array_equal(out.root_trans, motion.root_trans)
+    grips = []
+    for joints in finger_groups(sk, "left"):
+        axis = flex_axis(sk.names[joints[0]][len("left_"):-1], "left")
+        offset = np.swapaxes(rot[:, joints], -1, -2).astype(np.float64) @ out.local_rot[:, joints]
+        # one constant rotation per joint, about the axis, within grip + half of it
+        np.testing.assert_allclose(offset, np.broadcast_to(offset[:1], offset.shape), atol=1e-5)
+        R = offset[0]
+        np.testing.assert_allclose(R @ axis, np.broadcast_to(axis, (len(joints), 3)), atol=1e-5)
+        sin = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1) @ axis
+        deg = np.degrees(np.arctan2(sin, (np.trace(R, axis1=1, axis2=2) - 1) / 2))
+        assert (np.abs(deg) <= 30 + 1e-3).all()
+        grips.append(deg)
+    grips = np.array(grips)
+    assert grips.std() > 0.5  # joints of their own around one grip
+    assert np.array_equal(flex_fingers(motion, sk, "left", np.random.default_rng(2), 0.0).local_rot, rot)
+    with pytest.raises(ValueError, match="max_deg"):
+        flex_fingers(motion, sk, "left", np.random.default_rng(2), -1.0)
+
+
+def test_positive_flexion_closes_the_hand(template):
+    from romo.synth.motion import finger_groups, flex_fingers
+
+    class Largest:  # every draw at its upper bound: the whole grip and each joint's own, closing
+        def uniform(self, lo, hi, size=None):
+            return hi if size is None else np.full(size, hi, dtype=np.float64)
+
+    sk = template.skeleton
+    rest = Motion(np.tile(np.eye(3, dtype=np.float32), (1, sk.n_joints, 1, 1)), np.zeros((1, 3), np.float32), 120.0)
+    for side in ("left", "right"):
+        closed = flex_fingers(rest, sk, side, Largest(), 20.0)
+        G, X = sk.forward(rest.local_rot, rest.root_trans)
+        _, Xc = sk.forward(closed.local_rot, closed.root_trans)
+        wrist = sk.index(f"{side}_wrist")
+        palm_normal = G[0, wrist] @ np.array([0.0, 0.0, -1.0])  # the flat T-pose hands face down
+        for joints in finger_groups(sk, side):
+            assert (Xc[0, joints[-1]] - X[0, joints[-1]]) @ palm_normal > 0.005  # metres towards the palm
+
+
 def test_occlusion_follows_the_real_statistics(stats, rng, tmp_path):
     body, hands = stats
     for st, target in ((body, 0.005), (hands, 0.06), (body, 0.15)):

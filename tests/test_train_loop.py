@@ -224,6 +224,21 @@ def test_takes_with_mirrored_and_mixed_fingers(shared_data):
         assert not np.allclose(a.local_rot[:, left], b.local_rot[:, left], atol=1e-3)
     with pytest.raises(ValueError, match="finger_mix"):
         TakeSource(shared_data, held_out=False, max_bodies=1, finger_mix=2.0)
+    # finger_flex_deg the same way: 0 as before; above 0 the fingers of hands moved by takes
+    same = TakeSource(shared_data, held_out=False, max_bodies=2, hand_takes=2, finger_flex_deg=0.0)
+    assert np.array_equal(plain.take(5, "production", 60).points, same.take(5, "production", 60).points)
+    for seed in range(3):
+        a = random_full_body_motion(sk, plain.bodies, plain.hands, np.random.default_rng(seed))
+        b = random_full_body_motion(sk, plain.bodies, plain.hands, np.random.default_rng(seed), finger_flex_deg=15.0)
+        np.testing.assert_array_equal(a.local_rot[:, body], b.local_rot[:, body])
+        assert not np.allclose(a.local_rot[:, left], b.local_rot[:, left], atol=1e-3)
+        c = random_full_body_motion(sk, plain.bodies, {}, np.random.default_rng(seed), finger_flex_deg=15.0)
+        d = random_full_body_motion(sk, plain.bodies, {}, np.random.default_rng(seed))
+        np.testing.assert_array_equal(c.local_rot, d.local_rot)  # procedural hands are not flexed
+    with pytest.raises(ValueError, match="finger_flex_deg"):
+        TakeSource(shared_data, held_out=False, max_bodies=1, finger_flex_deg=-1.0)
+    with pytest.raises(ValueError, match="finger_flex_deg"):
+        LabelerTrainConfig(finger_flex_deg=float("nan"))
 
 
 @pytest.mark.shared_data
