@@ -189,7 +189,7 @@ def test_refitted_hand_frames_mend_a_hand_aligner_wrong_throughout():
 def test_a_wrong_refit_leaves_the_hand_aligners_frames(monkeypatch):
     # Refitted frames rolled by 180 deg (as from wrong picks): the hand net is surer in the
     # hand aligner's (right) frames, and each hand keeps those.
-    from romo.labeling import pipeline
+    from romo.labeling import networks
 
     take = still_take(frames=20)
     model = oracle_model(take)
@@ -202,7 +202,7 @@ def test_a_wrong_refit_leaves_the_hand_aligners_frames(monkeypatch):
         calls.append(len(found))
         return (fallback @ np.diag([1.0, -1.0, -1.0]).astype(np.float32)), np.ones(len(found), bool)
 
-    monkeypatch.setattr(pipeline, "refit_hand_frames", rolled)
+    monkeypatch.setattr(networks, "refit_hand_frames", rolled)
     # One batch at a time: the oracle aligner answers by the order of its calls.
     out = label_take(RawTake(take.points, take.offsets, take.rate), model,
                      LabelConfig(batch_frames=10, use_tracklets=False, workers=1))
@@ -290,7 +290,7 @@ def test_takes_labeled_at_once_from_several_threads_restore_torch_threads():
     for out in outs:
         np.testing.assert_array_equal(out, one)
     # The order that a save-and-restore per call gets wrong: A starts, B starts, A ends, B ends.
-    from romo.labeling.pipeline import network_batches
+    from romo.labeling.networks import network_batches
 
     cfg = LabelConfig(batch_frames=5, workers=2)
     a = network_batches(model, raw, cfg)
@@ -305,7 +305,7 @@ def test_takes_labeled_at_once_from_several_threads_restore_torch_threads():
 
 
 def test_threaded_network_batches_come_in_order_and_clean_up():
-    from romo.labeling.pipeline import network_batches
+    from romo.labeling.networks import network_batches
 
     raw, model = _still_raw_and_tiny_model(30)
     before = torch.get_num_threads()
@@ -635,7 +635,7 @@ def test_label_config_rejects_bad_values():
 
 
 def test_root_fit_recovers_the_residual_rotation_from_the_waist_markers(rng):
-    from romo.labeling.pipeline import _root_fit
+    from romo.labeling.networks import _root_fit
     from romo.synth.rotations import axis_angle_to_matrix
 
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS})
@@ -769,7 +769,7 @@ def test_label_batches_rejects_batches_that_do_not_fit():
 
 
 def test_hand_aligner_input_leaves_out_what_the_body_net_is_sure_of():
-    from romo.labeling.pipeline import _sure_other
+    from romo.labeling.networks import _sure_other
 
     rows = np.zeros((3, 54), np.float32)
     rows[0, 25], rows[1, 3], rows[2, 3] = 0.9, 0.9, 0.9  # a wrist marker, then another marker twice
@@ -977,7 +977,7 @@ def test_a_body_net_trained_on_whole_clouds_sees_every_point_and_mends_wrist_rou
 
 
 def test_body_routed_weights_share_out_the_body_dustbin():
-    from romo.labeling.pipeline import _body_routed_weights
+    from romo.labeling.networks import _body_routed_weights
 
     rng = np.random.default_rng(3)
     mask = np.array([[True, True, True, False], [True, False, False, False]])
@@ -997,7 +997,7 @@ def test_body_routed_weights_share_out_the_body_dustbin():
 
 
 def test_hand_centre_is_the_fingers_not_the_far_points_given_a_little_weight():
-    from romo.labeling.pipeline import _hand_centres, _weighted_median
+    from romo.labeling.networks import _hand_centres, _weighted_median
 
     rng = np.random.default_rng(5)
     fingers = rng.normal(0, 0.03, (2, 16, 3)).astype(np.float32) + np.float32([0.4, 0.1, 0.2])
@@ -1026,7 +1026,7 @@ def test_hand_centre_is_the_fingers_not_the_far_points_given_a_little_weight():
 
 
 def test_a_hand_nets_dustbin_share_goes_back_to_the_body_nets_answer():
-    from romo.labeling.pipeline import _mix_hand_part
+    from romo.labeling.networks import _mix_hand_part
 
     rng = np.random.default_rng(8)
     body_rows = rng.dirichlet(np.ones(54), 5).astype(np.float32)
@@ -1064,7 +1064,7 @@ def test_a_hand_nets_dustbin_share_goes_back_to_the_body_nets_answer():
 
 
 def test_wrist_routing_sends_the_body_nets_wrist_markers_near_a_hand_to_it():
-    from romo.labeling.pipeline import HAND_RADIUS, _wrist_routing
+    from romo.labeling.networks import HAND_RADIUS, _wrist_routing
 
     # One frame of 4 points: a routed finger, a wrist marker near the hand (body net:
     # 0.7 on the wrist columns), the same far from the hand, and a near point the body
@@ -1318,7 +1318,7 @@ class _TurnedAligner(torch.nn.Module):
 
 
 def test_the_turn_guard_undoes_an_aligner_that_takes_the_back_for_the_front():
-    from romo.labeling.pipeline import body_rotations, network_confidences
+    from romo.labeling.networks import body_rotations, network_confidences
     from romo.labeling.turns import geodesic_deg
 
     take = still_take(frames=96)
@@ -1356,7 +1356,7 @@ def test_the_turn_guard_undoes_an_aligner_that_takes_the_back_for_the_front():
 
 
 def test_without_jumps_the_turn_guard_changes_nothing():
-    from romo.labeling.pipeline import body_rotations
+    from romo.labeling.networks import body_rotations
 
     take = still_take(frames=48)
     raw = RawTake(take.points, take.offsets, take.rate)
@@ -1370,28 +1370,28 @@ def test_without_jumps_the_turn_guard_changes_nothing():
 
 
 def _refitted_hands_every_hand(model, conf, body_rows, hands, rows, f, about_centres, mask, frame, config, rate):
-    """pipeline._refitted_hands as first written: every hand labeled again in every pass."""
+    """networks._refitted_hands as first written: every hand labeled again in every pass."""
     from romo.kernels import repack
-    from romo.labeling import pipeline
+    from romo.labeling import networks
     from romo.labeling.sides import most_confident_points
 
     rig = model.rig
     n_finger = len(rig.finger_index["right"])
-    sure = pipeline._hand_certainty(hands, rows, frame, n_finger)
+    sure = networks._hand_certainty(hands, rows, frame, n_finger)
     for _ in range(config.hand_refit.passes):
         mixed = conf.copy()
-        pipeline._mix_hands(model, mixed, None, body_rows, hands, rows, f, 0)
+        networks._mix_hands(model, mixed, None, body_rows, hands, rows, f, 0)
         mixed /= np.maximum(mixed.sum(1, keepdims=True), 1e-12)
         turned = []
         for side, (about, R, keep) in zip(("left", "right"), about_centres):
             found = most_confident_points(mixed, frame, about[mask], rig.wrist_index[side], len(about),
                                           config.hand_refit.min_confidence)
-            R, _ = pipeline.refit_hand_frames(found, R, rig, config.hand_refit, rate, config.hand_steady_s,
+            R, _ = networks.refit_hand_frames(found, R, rig, config.hand_refit, rate, config.hand_steady_s,
                                               config.hand_steady_deg)
             turned.append(repack(np.einsum("bji,bnj->bni", R, about).astype(np.float32), keep)[0])
         again = hands.with_points(turned)
-        rows2, f2 = pipeline._part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
-        sure2 = pipeline._hand_certainty(hands, rows2, frame, n_finger)
+        rows2, f2 = networks._part_confidences(model.hand, again.points, again.mask, config.sinkhorn_iters)
+        sure2 = networks._hand_certainty(hands, rows2, frame, n_finger)
         back = (sure > sure2)[hands.side, frame[hands.slots]][:, None]
         rows, f = np.where(back, rows, rows2), np.where(back, f, f2)
         sure = np.maximum(sure, sure2)
@@ -1403,7 +1403,7 @@ def test_the_refit_labels_again_only_the_hands_whose_frame_moved(monkeypatch, pa
     # A hand whose refitted frame is that of the pass before gets the same answer again,
     # so the pipeline does not ask the hand net twice: the confidences must be those of
     # labeling every hand in every pass, with fewer hands through the net.
-    from romo.labeling import pipeline
+    from romo.labeling import networks
     from romo.labeling.hand_refit import HandRefit
     from romo.synth.corrupt import PROFILES
 
@@ -1413,7 +1413,7 @@ def test_the_refit_labels_again_only_the_hands_whose_frame_moved(monkeypatch, pa
     raw = RawTake(take.points, take.offsets, take.rate)
     model = load_model()
     cfg = LabelConfig(batch_frames=24, workers=1, hand_refit=HandRefit(passes=passes))
-    fits = pipeline.refit_hand_frames
+    fits = networks.refit_hand_frames
     calls = []
 
     def some_moved(found, fallback, *args):
@@ -1428,16 +1428,16 @@ def test_the_refit_labels_again_only_the_hands_whose_frame_moved(monkeypatch, pa
             R[:6] = R[:6] @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], np.float32)
         return R, fitted
 
-    monkeypatch.setattr(pipeline, "refit_hand_frames", some_moved)
+    monkeypatch.setattr(networks, "refit_hand_frames", some_moved)
     clouds = []
     scores = model.hand.scores
     monkeypatch.setattr(model.hand, "scores", lambda points, mask: clouds.append(len(points)) or scores(points, mask))
-    conf, feats = pipeline.network_confidences(model, raw, cfg)
+    conf, feats = networks.network_confidences(model, raw, cfg)
     skipped = list(clouds)
     clouds.clear()
     calls.clear()
-    monkeypatch.setattr(pipeline, "_refitted_hands", _refitted_hands_every_hand)
-    conf_all, feats_all = pipeline.network_confidences(model, raw, cfg)
+    monkeypatch.setattr(networks, "_refitted_hands", _refitted_hands_every_hand)
+    conf_all, feats_all = networks.network_confidences(model, raw, cfg)
     np.testing.assert_allclose(conf, conf_all, rtol=0, atol=1e-5)
     np.testing.assert_allclose(feats, feats_all, rtol=0, atol=1e-4)
     assert (conf.argmax(1) == conf_all.argmax(1)).all()
@@ -1462,7 +1462,7 @@ def _strided_frames_naive(seen, step):
 
 @pytest.mark.parametrize("step", [1, 2, 3, 4, 7])
 def test_strided_frames_pick_a_seen_frame_near_each_blocks_middle(rng, step):
-    from romo.labeling.pipeline import _strided_frames
+    from romo.labeling.networks import _strided_frames
 
     for B in (1, 5, 16, 37):
         for share_seen in (0.0, 0.3, 1.0):
@@ -1475,7 +1475,7 @@ def test_strided_frames_pick_a_seen_frame_near_each_blocks_middle(rng, step):
 
 
 def test_a_strided_body_aligner_runs_on_the_picked_frames_and_shares_their_rotations():
-    from romo.labeling.pipeline import _aligner_rotations, _frames_of, _strided_frames
+    from romo.labeling.networks import _aligner_rotations, _frames_of, _strided_frames
     from romo.nets.align import rotation
 
     take = still_take(frames=30)

@@ -48,7 +48,7 @@ class HandRefit:
     fill_s: seconds; a frame without a fit of its own takes the rotation of the nearest
         frame with one within this (0: none); beyond it, it keeps the hand aligner's.
     passes: how many times the frames are fitted and the hand net run again, each time
-        to the markers as the answers kept so far find them (pipeline._refitted_hands);
+        to the markers as the answers kept so far find them (networks._refitted_hands);
         the net runs only on the hands whose frame moved since the pass before, and the
         passes end early when none did.
     """

@@ -112,13 +112,13 @@ class LabelingModel:
     @property
     def hand_wrist_labels(self) -> bool:
         """Whether the hand net labels its hand's wrist and hand-back markers too
-        (LabelerTrainConfig.hand_wrist_labels; pipeline._mix_hand_part)."""
+        (LabelerTrainConfig.hand_wrist_labels; networks._mix_hand_part)."""
         return bool(self.configs.get("hand", {}).get("hand_wrist_labels", False))
 
     @property
     def body_sees_fingers(self) -> bool:
         """Whether the body net was trained on whole clouds (body_finger_share 1), fingers as
-        nulls: the pipeline then gives it every point (pipeline._segment_and_body)."""
+        nulls: the pipeline then gives it every point (networks._segment_and_body)."""
         return self.configs.get("body", {}).get("body_finger_share", 0.02) >= 1
 
     @property

@@ -10,12 +10,12 @@ the 32 takes (120 Hz).
 The aligner's rotations alone cannot say which side of such a jump is right (on take
 17 it leaves the turned stretch in steps of 31-39 deg, so no path through its
 rotations is smoother than the one it took). The body net can: in a turned frame it is less sure of its labels. Over
-take 17's turned stretch its certainty (pipeline._body_certainty: summed over a
+take 17's turned stretch its certainty (networks._body_certainty: summed over a
 frame's points, 66 on average) is 30.4 in the aligner's frames and 39.5 in the true
 ones; outside the stretch 41.7 and 41.8. So around every jump of more than `jump_deg`,
 each frame whose rotation disagrees by more than `agree_deg` with the last one on the
 other side of the jump is labeled both ways by the segmenter and the body net, and
-keeps the rotation under which the body net is surer (pipeline.body_rotations), over
+keeps the rotation under which the body net is surer (networks.body_rotations), over
 `smooth_s` either side.
 
 Measured with the fifteenth release's nets and the TurnGuard defaults, training split:
