@@ -179,8 +179,9 @@ def test_flex_fingers_turns_each_finger_joint_about_its_flexion_axis(template):
     grips = np.array(grips)
     assert grips.std() > 0.5  # joints of their own around one grip
     assert np.array_equal(flex_fingers(motion, sk, "left", np.random.default_rng(2), 0.0).local_rot, rot)
-    with pytest.raises(ValueError, match="max_deg"):
-        flex_fingers(motion, sk, "left", np.random.default_rng(2), -1.0)
+    for bad in (-1.0, float("inf"), float("nan")):
+        with pytest.raises(ValueError, match="max_deg"):
+            flex_fingers(motion, sk, "left", np.random.default_rng(2), bad)
 
 
 def test_positive_flexion_closes_the_hand(template):

@@ -237,8 +237,11 @@ def test_takes_with_mirrored_and_mixed_fingers(shared_data):
         np.testing.assert_array_equal(c.local_rot, d.local_rot)  # procedural hands are not flexed
     with pytest.raises(ValueError, match="finger_flex_deg"):
         TakeSource(shared_data, held_out=False, max_bodies=1, finger_flex_deg=-1.0)
-    with pytest.raises(ValueError, match="finger_flex_deg"):
-        LabelerTrainConfig(finger_flex_deg=float("nan"))
+    for bad in (float("nan"), float("inf"), -2.0):
+        with pytest.raises(ValueError, match="finger_flex_deg"):
+            LabelerTrainConfig(finger_flex_deg=bad)
+    with pytest.raises(ValueError, match="hand_noise_deg"):
+        LabelerTrainConfig(hand_noise_deg=float("inf"))
 
 
 @pytest.mark.shared_data

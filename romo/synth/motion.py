@@ -245,8 +245,8 @@ def flex_fingers(motion: Motion, skeleton: Skeleton, side: str, rng: np.random.G
     wider or narrower object than it did, the fingers still moving as captured.
     motion: a Motion of `skeleton` (local_rot (T, K, 3, 3)); the result has its frames,
     rate and root translation (metres)."""
-    if not max_deg >= 0:
-        raise ValueError(f"flex_fingers: max_deg expected >= 0 degrees, got {max_deg}")
+    if not 0 <= max_deg < np.inf:
+        raise ValueError(f"flex_fingers: max_deg expected finite degrees >= 0, got {max_deg}")
     rot = motion.local_rot.copy()
     grip = rng.uniform(-max_deg, max_deg)
     for joints in finger_groups(skeleton, side):

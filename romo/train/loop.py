@@ -86,8 +86,8 @@ class LabelerTrainConfig:
         start this run (fine-tuning), or of the same width and a smaller depth (the added
         blocks start as identities, _deeper); None: random initialisation.
     hand_takes, procedural_fingers, hand_mirror, finger_mix, finger_flex_deg: where the
-        fingers' motion comes from (TakeSource); the last three widen the training takes' finger poses
-        only: the validation takes keep the plain poses of their split's takes.
+        fingers' motion comes from (TakeSource); the last three widen the training takes'
+        finger poses only: the validation takes keep the plain poses of their split's takes.
     val_split: where the validation takes' motions come from (validation_source); the
         validation is monitoring only (no checkpoint is chosen by it, and the weights do
         not depend on it, so a run may resume with another):
@@ -151,8 +151,8 @@ class LabelerTrainConfig:
         if self.hand_frame not in ("wrist", "own", "body"):
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         for name in ("hand_noise_deg", "finger_flex_deg"):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f"LabelerTrainConfig.{name}: expected >= 0 degrees, got {getattr(self, name)}")
+            if not 0 <= getattr(self, name) < np.inf:
+                raise ValueError(f"LabelerTrainConfig.{name}: expected finite degrees >= 0, got {getattr(self, name)}")
         for name in ("body_finger_share", "hand_wrist_share", "hand_ghost_share", "procedural_fingers", "finger_mix"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected a share in [0, 1], got {getattr(self, name)}")
@@ -196,8 +196,8 @@ class TakeSource:
             raise ValueError(f"TakeSource: procedural_fingers expected a probability in [0, 1], got {procedural_fingers}")
         if not 0 <= finger_mix <= 1:
             raise ValueError(f"TakeSource: finger_mix expected a probability in [0, 1], got {finger_mix}")
-        if not finger_flex_deg >= 0:
-            raise ValueError(f"TakeSource: finger_flex_deg expected >= 0 degrees, got {finger_flex_deg}")
+        if not 0 <= finger_flex_deg < np.inf:
+            raise ValueError(f"TakeSource: finger_flex_deg expected finite degrees >= 0, got {finger_flex_deg}")
         self.procedural_fingers = procedural_fingers
         self.finger_mix = finger_mix
         self.finger_flex_deg = finger_flex_deg
