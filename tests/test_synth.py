@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from romo import kernels
 from romo.bodies import default_template
 from romo.io.bvh import read_bvh
 from romo.synth.corrupt import PROFILES, CorruptionProfile
@@ -172,8 +173,8 @@ def test_flex_fingers_turns_each_finger_joint_about_its_flexion_axis(template):
         np.testing.assert_allclose(offset, np.broadcast_to(offset[:1], offset.shape), atol=1e-5)
         R = offset[0]
         np.testing.assert_allclose(R @ axis, np.broadcast_to(axis, (len(joints), 3)), atol=1e-5)
-        sin = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1) @ axis
-        deg = np.degrees(np.arctan2(sin, (np.trace(R, axis1=1, axis2=2) - 1) / 2))
+        _, cos_sin = kernels.twist_swing(R, np.broadcast_to(axis, (len(joints), 3)).copy())
+        deg = np.degrees(np.arctan2(cos_sin[:, 1], cos_sin[:, 0]))
         assert (np.abs(deg) <= 30 + 1e-3).all()
         grips.append(deg)
     grips = np.array(grips)

@@ -228,8 +228,8 @@ def mix_fingers(motion: Motion, hand: Motion, skeleton: Skeleton, side: str, rng
 
 
 def flex_axis(finger: str, side: str) -> np.ndarray:
-    """The axis (in the joint's rest frame, unit) that flexes `finger` ("index", ...,
-    "thumb") of `side` for the default template's flat T-pose hands: across the palm (Y,
+    """The unit axis (3,), in the joint's rest frame, that flexes `finger` ("index", ...,
+    "thumb") of `side` ("left" or "right") for the default template's flat T-pose hands: across the palm (Y,
     its sign by side) for the four fingers, the thumb's own oblique axis for the thumb."""
     s = 1.0 if side == "left" else -1.0
     axis = np.array([0.0, s, 0.0]) if finger != "thumb" else np.array([s * 0.5, s * 0.5, -0.7])
@@ -298,7 +298,6 @@ def procedural_fingers(skeleton: Skeleton, n_frames: int, rate: float, rng: np.r
     out = np.empty((n_frames, 30, 3, 3))
     t = np.arange(n_frames) / rate
     for h, side in enumerate(("left", "right")):
-        s = 1.0 if side == "left" else -1.0
         # Key poses every ~mean_hold_s seconds, eased in between, plus small curls.
         n_keys = max(2, int(t[-1] / mean_hold_s) + 2 if n_frames > 1 else 2)
         key_t = np.sort(np.r_[0.0, rng.uniform(0, t[-1] if n_frames > 1 else 1.0, n_keys - 2), t[-1] if n_frames > 1 else 1.0])
