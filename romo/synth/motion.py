@@ -229,8 +229,9 @@ def mix_fingers(motion: Motion, hand: Motion, skeleton: Skeleton, side: str, rng
 
 def flex_axis(finger: str, side: str) -> np.ndarray:
     """The unit axis (3,), in the joint's rest frame, that flexes `finger` ("index", ...,
-    "thumb") of `side` ("left" or "right") for the default template's flat T-pose hands: across the palm (Y,
-    its sign by side) for the four fingers, the thumb's own oblique axis for the thumb."""
+    "thumb") of `side` ("left" or "right") for the default template's flat T-pose hands:
+    across the palm (Y, its sign by side) for the four fingers, the thumb's own oblique
+    axis for the thumb."""
     s = 1.0 if side == "left" else -1.0
     axis = np.array([0.0, s, 0.0]) if finger != "thumb" else np.array([s * 0.5, s * 0.5, -0.7])
     return axis / np.linalg.norm(axis)
