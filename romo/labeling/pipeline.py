@@ -25,8 +25,8 @@
 
 A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
 Steps 1-4 are the network stage (networks.py: network_batches), 5-7 the labeling stage
-(this module: label_batches); config.py holds the settings of both (LabelConfig).
-Step 5 is part of the labeling stage (label_batches), so it works on any confidences.
+(this module: label_batches, so step 5 works on any confidences); config.py holds the
+settings of both (LabelConfig).
 """
 from __future__ import annotations
 
