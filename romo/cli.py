@@ -126,8 +126,8 @@ LABEL_FORMATS = ("c3d", "trc", "npz")
 
 def _label_outputs(inputs: list[str], output: str, fmt: str | None) -> list[str]:
     """The output path of each input: `output` itself for one input (a .c3d, .trc or .npz
-    file), else `output` is a folder (made if missing) holding <input stem>.<fmt>. No
-    output may be an input or be written twice."""
+    file in a folder that exists), else `output` is a folder (made if missing) holding
+    <input stem>.<fmt>. No output may be an input or be written twice."""
     import os
 
     if fmt is not None and fmt not in LABEL_FORMATS:
@@ -138,6 +138,9 @@ def _label_outputs(inputs: list[str], output: str, fmt: str | None) -> list[str]
             raise ValueError(f"{output}: expected an output ending in .c3d, .trc or .npz, or a folder")
         if fmt is not None and fmt != ext:
             raise ValueError(f"--format {fmt} but the output {output} ends in .{ext}")
+        folder = os.path.dirname(os.path.abspath(output))
+        if not os.path.isdir(folder):  # said before the labeling, not after it
+            raise ValueError(f"{output}: its folder {folder} does not exist")
         paths = [output]
     else:
         if os.path.exists(output) and not os.path.isdir(output):

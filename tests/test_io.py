@@ -157,3 +157,58 @@ def test_missing_c3d_extra_names_it(monkeypatch, tmp_path):
         read_c3d(tmp_path / "x.c3d")
     with pytest.raises(ImportError, match=r"romo\[c3d\]"):
         write_c3d(tmp_path / "y.c3d", ["a"], np.zeros((1, 1, 3)), 100.0)
+
+
+def test_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    from romo.io.whole import written_whole
+
+    target = tmp_path / "take.trc"
+    target.write_text("old")
+    with written_whole(target) as tmp:
+        assert os.path.dirname(tmp) == str(tmp_path) and tmp != str(target)
+        with open(tmp, "w") as f:
+            f.write("new")
+        assert target.read_text() == "old"  # not replaced until the block ends
+    assert target.read_text() == "new" and os.listdir(tmp_path) == ["take.trc"]
+    # A block that fails, or writes nothing, leaves the target as it was and no temporary file.
+    with pytest.raises(RuntimeError, match="half"):
+        with written_whole(target) as tmp:
+            with open(tmp, "w") as f:
+                f.write("ha")
+            raise RuntimeError("half written")
+    with pytest.raises(OSError, match="nothing was written"):
+        with written_whole(target, ".c3d"):
+            pass
+    assert target.read_text() == "new" and os.listdir(tmp_path) == ["take.trc"]
+    # The folder is checked before anything is written.
+    with pytest.raises(FileNotFoundError, match="nowhere does not exist"):
+        with written_whole(tmp_path / "nowhere" / "a.trc"):
+            raise AssertionError("the block must not run")
+    with pytest.raises(IsADirectoryError, match="is a folder"):
+        with written_whole(tmp_path):
+            raise AssertionError("the block must not run")
+
+
+@pytest.mark.parametrize("writer", ["c3d", "trc", "bvh"])
+def test_writers_fail_whole(tmp_path, monkeypatch, writer):
+    import romo.io.whole as whole
+
+    markers = np.zeros((2, 1, 3))
+    sk = default_template().skeleton
+    write = {"c3d": lambda p: write_c3d(p, ["A"], markers, 100.0),
+             "trc": lambda p: write_trc(p, ["A"], markers, 100.0),
+             "bvh": lambda p: write_bvh(p, sk.names, sk.parents, sk.offsets, np.broadcast_to(np.eye(3), (2, len(sk.names), 3, 3)),
+                                        np.zeros((2, 3)), rate=100.0)}[writer]
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        write(tmp_path / "nowhere" / f"x.{writer}")
+    target = tmp_path / f"x.{writer}"
+    write(target)
+    good = target.read_bytes()
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(whole.os, "replace", broken_replace)
+    with pytest.raises(OSError, match="disk full"):
+        write(target)
+    assert target.read_bytes() == good and os.listdir(tmp_path) == [target.name]

@@ -472,10 +472,11 @@ def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, 
                           ([str(a), str(b), "-o", str(tmp_path / "in")], "must not overwrite an input"),
                           ([str(a), "-o", str(tmp_path / "a.bvh")], r"ending in .c3d, .trc or .npz"),
                           ([str(a), "-o", str(tmp_path / "x.c3d"), "--format", "npz"], "--format npz but"),
-                          ([str(a), str(b), "-o", str(tmp_path / "f"), "--format", "bvh"], "--format: expected")):
+                          ([str(a), str(b), "-o", str(tmp_path / "f"), "--format", "bvh"], "--format: expected"),
+                          ([str(a), "-o", str(tmp_path / "nowhere" / "a.c3d")], "nowhere does not exist")):
         assert main(["label"] + argv + model) == 1
         assert message in capsys.readouterr().err
-    assert not (tmp_path / "twins").exists() and not (tmp_path / "x.c3d").exists()
+    assert not (tmp_path / "twins").exists() and not (tmp_path / "x.c3d").exists() and not (tmp_path / "nowhere").exists()
     # A broken input among several: the others are written, it is reported, the status is 1.
     broken = tmp_path / "in" / "broken.c3d"
     broken.write_bytes(a.read_bytes()[:600])

@@ -8,6 +8,7 @@ import numpy as np
 
 from romo.bodies.layout import PARTS, MarkerLayout
 from romo.bodies.skeleton import Skeleton
+from romo.io.whole import written_whole
 
 FORMAT_VERSION = 1
 
@@ -52,22 +53,20 @@ class BodyTemplate:
     # ----------------------------------------------------------------- files
     def save(self, path: str | os.PathLike) -> None:
         """Writes the template to one .npz file (written whole: a temporary file, then renamed)."""
-        path = os.fspath(path)
-        tmp = path + ".tmp.npz"
-        np.savez(
-            tmp,
-            format_version=FORMAT_VERSION,
-            joint_names=np.array(self.skeleton.names),
-            parents=self.skeleton.parents,
-            offsets=self.skeleton.offsets,
-            marker_names=np.array(self.layout.names),
-            parts=self.layout.parts,
-            rest_positions=self.layout.rest_positions,
-            weights=self.layout.weights,
-            variation=np.array([self.variation.height, self.variation.segment, self.variation.placement,
-                                self.variation.hand_placement]),
-        )
-        os.replace(tmp, path)
+        with written_whole(path, ".npz") as tmp:
+            np.savez(
+                tmp,
+                format_version=FORMAT_VERSION,
+                joint_names=np.array(self.skeleton.names),
+                parents=self.skeleton.parents,
+                offsets=self.skeleton.offsets,
+                marker_names=np.array(self.layout.names),
+                parts=self.layout.parts,
+                rest_positions=self.layout.rest_positions,
+                weights=self.layout.weights,
+                variation=np.array([self.variation.height, self.variation.segment, self.variation.placement,
+                                    self.variation.hand_placement]),
+            )
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> BodyTemplate:

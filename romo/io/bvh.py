@@ -16,6 +16,7 @@ import numpy as np
 
 from romo.bodies.skeleton import index_of
 from romo.io.axes import Y_UP_TO_Z_UP
+from romo.io.whole import written_whole
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 _AXES = {"X": 0, "Y": 1, "Z": 2}
@@ -239,8 +240,5 @@ def write_bvh(path: str | os.PathLike, names, parents, offsets, local_rot, root_
         for k in order_of_k:
             vals += list(euler[t, k])
         lines.append(" ".join(f"{v:.6f}" for v in vals))
-    path = os.fspath(path)
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
+    with written_whole(path) as tmp, open(tmp, "w") as f:
         f.write("\n".join(lines) + "\n")
-    os.replace(tmp, path)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from romo.io.axes import Y_UP_TO_Z_UP
+from romo.io.whole import written_whole
 from romo.takes import RawTake
 
 UNIT_SCALE = {"mm": 0.001, "cm": 0.01, "m": 1.0, "dm": 0.1, "in": 0.0254}
@@ -209,7 +210,5 @@ def write_c3d(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: 
     res = np.zeros((1, N, T)) if residuals is None else np.asarray(residuals, np.float64).T[None] * 1000.0
     res[0][~seen.T] = -1.0
     c["data"]["meta_points"] = {"residuals": res, "camera_masks": np.zeros((7, N, T), bool)}
-    path = os.fspath(path)
-    tmp = path + ".tmp.c3d"
-    c.write(tmp)
-    os.replace(tmp, path)
+    with written_whole(path, ".c3d") as tmp:
+        c.write(tmp)

@@ -7,6 +7,7 @@ import zipfile
 
 import numpy as np
 
+from romo.io.whole import written_whole
 from romo.takes import LabeledTake, RawTake
 
 KIND, FORMAT_VERSION = "romo.labeled_take", 1  # as SynthTake.save marks its files
@@ -24,12 +25,11 @@ def write_labeled_npz(path: str | os.PathLike, raw: RawTake, labeled: LabeledTak
     path = os.fspath(path)
     if not path.endswith(".npz"):
         raise ValueError(f"{path}: expected a path ending in .npz")
-    tmp = path[:-4] + ".tmp.npz"
-    np.savez_compressed(tmp, kind=KIND, format_version=FORMAT_VERSION, markers=labeled.markers,
-                        marker_names=np.array(labeled.marker_names), rate=np.float64(labeled.rate),
-                        points=raw.points, offsets=raw.offsets, point_labels=labeled.point_labels,
-                        point_confidence=labeled.point_confidence)
-    os.replace(tmp, path)
+    with written_whole(path, ".npz") as tmp:
+        np.savez_compressed(tmp, kind=KIND, format_version=FORMAT_VERSION, markers=labeled.markers,
+                            marker_names=np.array(labeled.marker_names), rate=np.float64(labeled.rate),
+                            points=raw.points, offsets=raw.offsets, point_labels=labeled.point_labels,
+                            point_confidence=labeled.point_confidence)
 
 
 def read_labeled_npz(path: str | os.PathLike) -> tuple[RawTake, LabeledTake]:

@@ -5,6 +5,8 @@ import os
 
 import numpy as np
 
+from romo.io.whole import written_whole
+
 
 def write_trc(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: float, units: str = "mm") -> None:
     """Writes labeled markers (T, N, 3) in metres (NaN: not seen, left blank) as TRC.
@@ -31,8 +33,5 @@ def write_trc(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: 
     for t in range(T):
         vals = ["" if not np.isfinite(v) else f"{v * scale:.5f}" for v in markers[t].ravel()]
         lines.append(f"{t + 1}\t{t / rate:.6f}\t" + "\t".join(vals))
-    path = os.fspath(path)
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
+    with written_whole(path) as tmp, open(tmp, "w") as f:
         f.write("\n".join(lines) + "\n")
-    os.replace(tmp, path)

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from romo.bodies import default_template
+from romo.io.whole import written_whole
 from romo.labeling.hands import HandRig
 
 DEFAULT_MODEL = pathlib.Path(__file__).resolve().parent.parent / "models" / "labeler_default.pt"
@@ -153,10 +154,8 @@ class LabelingModel:
 
         nets = {n: {"task": self.configs[n]["task"], "config": self.configs[n], "state": getattr(self, n).state_dict()}
                 for n in self.NETS if getattr(self, n) is not None}
-        path = pathlib.Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save({"format": _FORMAT, "marker_names": list(self.marker_names), "nets": nets, "info": self.info}, tmp)
-        os.replace(tmp, path)
+        with written_whole(path) as tmp:
+            torch.save({"format": _FORMAT, "marker_names": list(self.marker_names), "nets": nets, "info": self.info}, tmp)
 
     @classmethod
     def untrained(cls, staged: bool = True, aligner: bool = True, sizes: dict | None = None, seed: int = 0,

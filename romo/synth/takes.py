@@ -9,6 +9,7 @@ import numpy as np
 
 from romo import kernels
 from romo.bodies import BodyTemplate
+from romo.io.whole import written_whole
 from romo.synth.corrupt import CorruptionProfile, ghost_events, profile, slip_offsets, yaw_matrices
 from romo.synth.motion import Motion
 from romo.synth.occlusion import OcclusionStats, occlusion_mask
@@ -54,13 +55,12 @@ class SynthTake:
 
     def save(self, path: str | os.PathLike) -> None:
         """romo's take file (.npz), written whole (temporary file, then renamed)."""
-        path = os.fspath(path)
-        tmp = path + ".tmp.npz"
-        np.savez_compressed(tmp, kind="romo.synth_take", format_version=1, rate=self.rate,
-                            marker_names=np.array(self.marker_names), joint_names=np.array(self.joint_names),
-                            **{k: getattr(self, k) for k in ("markers", "visible", "joints", "local_rot", "root_trans",
-                                                              "bone_lengths", "points", "offsets", "labels", "labeled", "parents")})
-        os.replace(tmp, path)
+        with written_whole(path, ".npz") as tmp:
+            np.savez_compressed(tmp, kind="romo.synth_take", format_version=1, rate=self.rate,
+                                marker_names=np.array(self.marker_names), joint_names=np.array(self.joint_names),
+                                **{k: getattr(self, k) for k in ("markers", "visible", "joints", "local_rot", "root_trans",
+                                                                  "bone_lengths", "points", "offsets", "labels", "labeled",
+                                                                  "parents")})
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> SynthTake:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
 import pathlib
 import time
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ import torch
 
 from romo.bodies import default_template
 from romo.io.bvh import read_bvh
+from romo.io.whole import written_whole
 from romo.nets.labeler import LabelerNet, assignment_loss
 from romo.synth.motion import BANDAI_TO_SMPLH, manipnet_map, mirror, random_full_body_motion, retarget
 from romo.synth.occlusion import OcclusionStats
@@ -306,10 +306,9 @@ def label_accuracy(log_p: torch.Tensor, labels: torch.Tensor, mask: torch.Tensor
 
 def save_checkpoint(path: pathlib.Path, model, opt, schedule, step: int, cfg: LabelerTrainConfig, metrics: dict) -> None:
     """Writes model, optimiser, schedule, step, configuration and metrics whole (temporary file, then renamed)."""
-    tmp = path.with_suffix(".tmp")
-    torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": schedule.state_dict(), "step": step,
-                "config": dataclasses.asdict(cfg), "metrics": metrics}, tmp)
-    os.replace(tmp, path)
+    with written_whole(path) as tmp:
+        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": schedule.state_dict(),
+                    "step": step, "config": dataclasses.asdict(cfg), "metrics": metrics}, tmp)
 
 
 def saved_config(saved: dict) -> LabelerTrainConfig:
