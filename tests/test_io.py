@@ -93,6 +93,11 @@ def test_c3d_details(shared_data):
     assert raw.rate == 240.0 and len(raw.marker_names) == 0 and raw.unlabeled.shape[1] == 76
     pts, off = raw.raw_cloud()
     assert off[-1] == len(pts) and np.isfinite(pts).all() and len(off) == raw.n_frames + 1
+    # A file without point frames reads, but gives nothing to label: the error names it.
+    empty = read_c3d(shared_data / "c3d" / "formats" / "c3d.org__sample20__phasespace_sample.c3d")
+    assert empty.n_frames == 0 and empty.rate == 0
+    with pytest.raises(ValueError, match="phasespace_sample.c3d: no point frame rate"):
+        empty.raw_take()
 
 
 def test_c3d_write_read_back(tmp_path, rng):

@@ -75,7 +75,13 @@ class C3dCapture:
         return allp[seen].astype(np.float32), offsets
 
     def raw_take(self, include_labeled: bool = True) -> RawTake:
-        """raw_cloud as a RawTake (points (P, 3) float32 metres, offsets (T + 1,)) at the capture's rate."""
+        """raw_cloud as a RawTake (points (P, 3) float32 metres, offsets (T + 1,)) at the capture's rate.
+
+        Raises ValueError naming the file when it gives no frame rate (a file without point
+        frames may read with POINT:RATE 0: there is nothing to label in it)."""
+        if not self.rate > 0:
+            raise ValueError(f"{self.path}: no point frame rate (POINT:RATE {self.rate:g}, {self.n_frames} point "
+                             f"frames): expected a capture with point data")
         return RawTake(*self.raw_cloud(include_labeled), self.rate)
 
 
