@@ -398,6 +398,34 @@ def test_points_not_in_metres_are_refused():
     assert out.point_labels.shape == (len(far),)
 
 
+def test_the_labels_do_not_depend_on_the_captures_axes():
+    """The default model on a take turned to Y up, and tilted and moved: every stage sees
+    only rotation-invariant descriptors, aligned frames or distances, so a capture
+    needs no up axis (identical labels on this take; floats may flip a near tie)."""
+    from romo.demo import procedural_motion
+    from romo.io.axes import Y_UP_TO_Z_UP
+    from romo.synth.corrupt import CorruptionProfile
+    from romo.synth.takes import make_take
+
+    take = make_take(default_template(), procedural_motion(240, seed=1),
+                     CorruptionProfile(body_occlusion=0.0, hand_occlusion=0.0), seed=1)
+    model = load_model()
+    upright = label_take(RawTake(take.points, take.offsets, take.rate), model)
+    assert (upright.point_labels == take.labels).mean() > 0.99  # the default model labels this take
+    a = np.deg2rad(35.0)
+    tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+    for turn, shift in ((Y_UP_TO_Z_UP.T, 0.0), (tilt, np.array([2.0, -1.0, 0.5]))):
+        points = (take.points.astype(np.float64) @ turn.T + shift).astype(np.float32)
+        turned = label_take(RawTake(points, take.offsets, take.rate), model)
+        assert (turned.point_labels == upright.point_labels).mean() > 0.999
+        # The markers stay in the input's axes: where a label holds the same point in both.
+        same = (turned.point_labels == upright.point_labels) & (upright.point_labels >= 0)
+        frame = np.repeat(np.arange(take.n_frames), np.diff(take.offsets))[same]
+        label = upright.point_labels[same]
+        np.testing.assert_allclose(turned.markers[frame, label],
+                                   upright.markers[frame, label].astype(np.float64) @ turn.T + shift, atol=1e-5)
+
+
 def test_empty_frames_and_an_empty_take():
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS})
     take = still_take(frames=6)
