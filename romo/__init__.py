@@ -17,11 +17,15 @@ def label(raw_take, model=None, config=None):
     is only read).
     model: a LabelingModel or the path of one (None: the default model shipped with
     romo); config: a romo.labeling.pipeline.LabelConfig (None: the defaults).
+
+    Warns (UserWarning) when the labels' mean confidence is low, as where the capture is
+    not the model's marker suit (romo.labeling.pipeline.labeling_doubt).
     """
     import os
+    import warnings
 
     from romo.labeling.model import LabelingModel, load_model
-    from romo.labeling.pipeline import LabelConfig, label_take
+    from romo.labeling.pipeline import LabelConfig, label_take, labeling_doubt
     from romo.takes import RawTake
 
     if isinstance(raw_take, (str, os.PathLike)):
@@ -35,4 +39,8 @@ def label(raw_take, model=None, config=None):
         model = load_model(model)
     elif not isinstance(model, LabelingModel):
         raise ValueError(f"model: expected a LabelingModel, a path or None, got {type(model).__name__}")
-    return label_take(raw_take, model, config or LabelConfig())
+    labeled = label_take(raw_take, model, config or LabelConfig())
+    doubt = labeling_doubt(labeled)
+    if doubt:
+        warnings.warn(doubt, stacklevel=2)
+    return labeled

@@ -159,13 +159,14 @@ def _label_outputs(inputs: list[str], output: str, fmt: str | None) -> list[str]
 
 
 def _label(args: argparse.Namespace) -> int:
+    import math
     import os
 
     from romo.io.c3d import read_c3d, write_c3d
     from romo.io.labeled_npz import write_labeled_npz
     from romo.io.trc import write_trc
     from romo.labeling.model import load_model
-    from romo.labeling.pipeline import label_take
+    from romo.labeling.pipeline import label_take, labeling_doubt
 
     outputs = _label_outputs(args.input, args.output, args.format)
     config = _label_config(args)
@@ -192,7 +193,11 @@ def _label(args: argparse.Namespace) -> int:
             failed += 1
             continue
         seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
-        print(f"{out}: {cap.n_frames} frames, {len(raw.points)} points, {100 * seen:.1f}% labeled")
+        confidence = "" if math.isnan(labeled.mean_confidence) else f", mean confidence {labeled.mean_confidence:.2f}"
+        print(f"{out}: {cap.n_frames} frames, {len(raw.points)} points, {100 * seen:.1f}% labeled{confidence}")
+        doubt = labeling_doubt(labeled)
+        if doubt:
+            print(f"romo label: warning: {path}: {doubt}", file=sys.stderr)
     if failed:
         print(f"romo label: {failed} of {len(outputs)} inputs failed", file=sys.stderr)
     return 1 if failed else 0

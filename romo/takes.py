@@ -94,3 +94,11 @@ class LabeledTake:
     point_confidence: np.ndarray
     marker_names: tuple[str, ...]
     rate: float
+
+    @property
+    def mean_confidence(self) -> float:
+        """Mean point_confidence of the labeled points (NaN when no point is labeled): a
+        take of the model's own suit labels at about 0.9, another marker set far lower
+        (docs/labeling.md, "When the labels are in doubt")."""
+        labeled = self.point_labels >= 0
+        return float(self.point_confidence[labeled].mean()) if labeled.any() else float("nan")

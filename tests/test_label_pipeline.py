@@ -7,7 +7,7 @@ import torch
 from romo.bodies import default_template
 from romo.labeling.hands import HandRig
 from romo.labeling.model import LabelingModel, load_model
-from romo.labeling.pipeline import TOP_K, LabelConfig, label_take, own_votes
+from romo.labeling.pipeline import TOP_K, LabelConfig, label_take, labeling_doubt, own_votes
 from romo.takes import RawTake
 from tests_helpers import still_take, unlabeled_c3d
 
@@ -412,6 +412,7 @@ def test_the_labels_do_not_depend_on_the_captures_axes():
     model = load_model()
     upright = label_take(RawTake(take.points, take.offsets, take.rate), model)
     assert (upright.point_labels == take.labels).mean() > 0.99  # the default model labels this take
+    assert upright.mean_confidence > 0.9 and labeling_doubt(upright) is None
     a = np.deg2rad(35.0)
     tilt = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
     for turn, shift in ((Y_UP_TO_Z_UP.T, 0.0), (tilt, np.array([2.0, -1.0, 0.5]))):
@@ -424,6 +425,50 @@ def test_the_labels_do_not_depend_on_the_captures_axes():
         label = upright.point_labels[same]
         np.testing.assert_allclose(turned.markers[frame, label],
                                    upright.markers[frame, label].astype(np.float64) @ turn.T + shift, atol=1e-5)
+
+
+def test_labels_in_doubt_are_flagged(tmp_path, tiny_model_file, capsys):
+    """Mean confidence of the labeled points, and the warnings of labeling_doubt that
+    romo.label and romo label give."""
+    import romo
+    from romo.cli import main
+    from romo.takes import LabeledTake
+
+    def labeled(labels, confidence):
+        return LabeledTake(np.full((1, 73, 3), np.nan, np.float32), np.array(labels, np.int32),
+                           np.array(confidence, np.float32), tuple(f"M{i}" for i in range(73)), 120.0)
+
+    sure = labeled([0, 1, -1], [0.9, 0.8, 0.1])  # the ghost's dustbin confidence does not count
+    assert sure.mean_confidence == pytest.approx(0.85) and labeling_doubt(sure) is None
+    unsure = labeled([0, 1, -1], [0.5, 0.4, 0.99])
+    assert "mean confidence is 0.45, under 0.65" in labeling_doubt(unsure)
+    assert labeling_doubt(unsure, threshold=0.4) is None and labeling_doubt(sure, threshold=0.9) is not None
+    nothing = labeled([-1, -1], [0.2, 0.3])
+    assert np.isnan(nothing.mean_confidence) and "none of the 2 points was labeled" in labeling_doubt(nothing)
+    assert labeling_doubt(labeled([], [])) is None  # no points, nothing to doubt
+    # An untrained model takes every point for a ghost: romo.label warns, romo label says so on stderr.
+    cloud = unlabeled_c3d(tmp_path / "a.c3d", frames=12)
+    with pytest.warns(UserWarning, match="none of the .* points was labeled"):
+        romo.label(RawTake.from_padded(cloud, 120.0), model=tiny_model_file)
+    capsys.readouterr()
+    assert main(["label", str(tmp_path / "a.c3d"), "-o", str(tmp_path / "a.trc"), "--model", str(tiny_model_file)]) == 0
+    captured = capsys.readouterr()
+    assert "0.0% labeled" in captured.out and "mean confidence" not in captured.out
+    assert "warning" in captured.err and "a.c3d" in captured.err and (tmp_path / "a.trc").exists()
+
+
+@pytest.mark.shared_data
+def test_a_capture_of_another_marker_set_is_in_doubt(shared_data):
+    """The default model on a Vicon Plug-in Gait capture (not its suit): mean confidence
+    0.32 over the file's 580 frames (docs/labeling.md); its first 120 frames here."""
+    import romo
+    from romo.io.c3d import read_c3d
+
+    raw = read_c3d(shared_data / "c3d" / "formats" / "Vicon.c3d").raw_take()
+    first = RawTake(raw.points[:raw.offsets[120]], raw.offsets[:121], raw.rate)
+    with pytest.warns(UserWarning, match="mean confidence is 0.[0-5]"):
+        out = romo.label(first)
+    assert out.mean_confidence < 0.6
 
 
 def test_empty_frames_and_an_empty_take():

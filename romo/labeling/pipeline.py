@@ -66,6 +66,32 @@ def check_metres(raw: RawTake) -> None:
                          f"volume in metres ({MAX_FRAME_EXTENT:g} m): romo expects metres (millimetres divide by 1000)")
 
 
+# Mean confidences of the labeled points (LabeledTake.mean_confidence), measured on
+# 2026-12-24 with the twenty-fourth release: 0.746-0.972 per take on the 64 training-split
+# takes of the seed-616,161 selection sets (grasps and procedural fingers, production and
+# grab alternating; medians 0.931 and 0.902); 0.297-0.554 on the 19 files (15 captures) of
+# other marker sets in ../shared/data/c3d (docs/labeling.md, "When the labels are in doubt").
+LOW_MEAN_CONFIDENCE = 0.65
+
+
+def labeling_doubt(labeled: LabeledTake, threshold: float = LOW_MEAN_CONFIDENCE) -> str | None:
+    """A warning for labels to check by eye: no point labeled in a take that has points,
+    or the labels' mean confidence under `threshold`, as where the capture is not the
+    model's marker suit or not one actor. None when the labels look like those of the
+    model's own takes, or when the take has no point."""
+    suit = f"takes of the model's own {len(labeled.marker_names)}-marker suit"
+    if not len(labeled.point_labels):
+        return None
+    if not (labeled.point_labels >= 0).any():
+        return (f"none of the {len(labeled.point_labels)} points was labeled (all taken for ghosts; {suit} label "
+                f"most of theirs): is this capture of that suit, and in metres?")
+    mean = labeled.mean_confidence
+    if mean >= threshold:
+        return None
+    return (f"the labels' mean confidence is {mean:.2f}, under {threshold:g} ({suit}: about 0.9): is this "
+            f"capture of that suit and of one actor? Check the labels before using them")
+
+
 def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) -> LabeledTake:
     """Labels a raw take (points in metres, any frame rate; frames spanning more than
     MAX_FRAME_EXTENT are refused, check_metres) with a LabelingModel (None: the
