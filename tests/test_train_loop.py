@@ -141,6 +141,31 @@ def test_hand_takes_must_be_positive():
         LabelerTrainConfig(hand_takes=0)
 
 
+@pytest.mark.parametrize("bad", [-0.01, float("nan"), float("inf")])
+def test_weight_decay_is_checked(bad):
+    with pytest.raises(ValueError, match="weight_decay"):
+        LabelerTrainConfig(weight_decay=bad)
+
+
+def test_weight_decay_shrinks_the_weight_matrices_alone():
+    from romo.train.loop import build_model, optimizer
+
+    cfg = LabelerTrainConfig(task="hand", width=8, depth=1, k=4, hand_wrist_labels=True)
+    torch.manual_seed(0)
+    model = build_model(cfg)
+    assert isinstance(optimizer(model, cfg), torch.optim.Adam)  # 0: Adam, as the releases were trained
+    opt = optimizer(model, dataclasses.replace(cfg, weight_decay=0.1, lr=0.5))
+    assert isinstance(opt, torch.optim.AdamW)
+    before = {n: q.detach().clone() for n, q in model.named_parameters()}
+    for q in model.parameters():
+        q.grad = torch.zeros_like(q)  # no gradient: only the decay moves a weight
+    opt.step()
+    for name, q in model.named_parameters():
+        expected = before[name] * (1 - 0.5 * 0.1) if q.ndim >= 2 else before[name]
+        torch.testing.assert_close(q.detach(), expected, msg=name)
+    assert any(q.ndim < 2 for q in model.parameters()) and any(q.ndim >= 2 for q in model.parameters())
+
+
 @pytest.mark.shared_data
 def test_a_run_can_start_from_a_shipped_models_net(shared_data, tmp_path):
     from romo.labeling.model import DEFAULT_MODEL, LabelingModel, load_model

@@ -56,6 +56,9 @@ class LabelerTrainConfig:
         for the segmenter, body and labeler tasks; "none" leaves the cloud as captured.
     profile: the corruption profile of the takes; "mixed" alternates production and grab.
     rotate: the corruption's yaw placement ("frame": a new heading for every frame).
+    weight_decay: AdamW's decoupled weight decay of the weight matrices (per step, lr times
+        it; biases, norms and the dustbin score are left alone); 0: Adam, as every release's
+        nets were trained.
     lr decays by a cosine from lr to lr / 100 over the steps; gradients are clipped to
     a norm of grad_clip (0: no clipping).
     hand_placement: metres, the actors' hand-marker placement noise (None: the default
@@ -105,6 +108,7 @@ class LabelerTrainConfig:
     steps: int = 20000
     batch_frames: int = 32
     lr: float = 1e-3
+    weight_decay: float = 0.0
     width: int = 64
     depth: int = 2
     k: int = 16
@@ -150,6 +154,8 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.rotate: expected 'take', 'frame' or 'none', got {self.rotate!r}")
         if self.hand_frame not in ("wrist", "own", "body"):
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
+        if not 0 <= self.weight_decay < np.inf:
+            raise ValueError(f"LabelerTrainConfig.weight_decay: expected finite >= 0, got {self.weight_decay}")
         for name in ("hand_noise_deg", "finger_flex_deg"):
             if not 0 <= getattr(self, name) < np.inf:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected finite degrees >= 0, got {getattr(self, name)}")
@@ -311,6 +317,17 @@ def save_checkpoint(path: pathlib.Path, model, opt, schedule, step: int, cfg: La
                     "step": step, "config": dataclasses.asdict(cfg), "metrics": metrics}, tmp)
 
 
+def optimizer(model, cfg: LabelerTrainConfig):
+    """Adam at cfg.lr, or with cfg.weight_decay AdamW decaying the weight matrices only:
+    biases, norms and the dustbin score keep their scale."""
+    if cfg.weight_decay == 0:
+        return torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    matrices = [q for q in model.parameters() if q.ndim >= 2]
+    others = [q for q in model.parameters() if q.ndim < 2]
+    return torch.optim.AdamW([{"params": matrices, "weight_decay": cfg.weight_decay},
+                              {"params": others, "weight_decay": 0.0}], lr=cfg.lr)
+
+
 def saved_config(saved: dict) -> LabelerTrainConfig:
     """The configuration a checkpoint saved, with the defaults of fields added since."""
     return LabelerTrainConfig(**{k: v for k, v in saved.items() if k in LabelerTrainConfig.__dataclass_fields__})
@@ -404,7 +421,7 @@ def train_labeler(cfg: LabelerTrainConfig, data_dir: pathlib.Path, out_dir: path
     out_dir.mkdir(parents=True, exist_ok=True)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    opt = optimizer(model, cfg)
     schedule = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * min(s, cfg.steps) / cfg.steps)))
     ckpt = out_dir / "checkpoint.pt"
     step, metrics = 0, {}
