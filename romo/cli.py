@@ -70,8 +70,9 @@ def _train(args: argparse.Namespace) -> int:
 
         torch.set_num_threads(args.threads)
     cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
-                             depth=args.depth, lr=args.lr, weight_decay=args.weight_decay, profile=args.profile, align=args.align, seed=args.seed,
-                             grad_clip=args.grad_clip, hand_placement=args.hand_placement, hand_frame=args.hand_frame,
+                             depth=args.depth, lr=args.lr, weight_decay=args.weight_decay, profile=args.profile,
+                             align=args.align, seed=args.seed, grad_clip=args.grad_clip,
+                             hand_placement=args.hand_placement, hand_frame=args.hand_frame,
                              hand_noise_deg=args.hand_noise_deg, init_from=args.init_from,
                              body_finger_share=args.body_finger_share, hand_wrist_share=args.hand_wrist_share,
                              hand_ghost_share=args.hand_ghost_share, hand_wrist_labels=args.hand_wrist_labels,
