@@ -18,9 +18,9 @@ def label(raw_take, model=None, config=None):
     model: a LabelingModel or the path of one (None: the default model shipped with
     romo); config: a romo.labeling.pipeline.LabelConfig (None: the defaults).
 
-    Warns (UserWarning) when no point of the take is labeled or the labels' mean
-    confidence is low, as where the capture is not the model's marker suit
-    (romo.labeling.pipeline.labeling_doubt).
+    Warns (UserWarning) when the take has no point, none of its points is labeled, or
+    the labels' mean confidence is low, as where the capture is not the model's marker
+    suit (romo.labeling.pipeline.labeling_doubt).
     """
     import os
     import warnings

@@ -61,7 +61,8 @@ def test_romo_label_function_checks_its_input(tmp_path):
     from romo.takes import RawTake
 
     raw = RawTake(np.zeros((0, 3), np.float32), np.zeros(3, np.int64), 120.0)
-    assert romo.label(raw).markers.shape == (2, 73, 3)
+    with pytest.warns(UserWarning, match="no point in its 2 frames"):
+        assert romo.label(raw).markers.shape == (2, 73, 3)
     with pytest.raises(ValueError, match="RawTake or the path of a C3D file"):
         romo.label(np.zeros((4, 3)))
     with pytest.raises(ValueError, match="no such file"):

@@ -445,7 +445,7 @@ def test_labels_in_doubt_are_flagged(tmp_path, tiny_model_file, capsys):
     assert labeling_doubt(unsure, threshold=0.4) is None and labeling_doubt(sure, threshold=0.9) is not None
     nothing = labeled([-1, -1], [0.2, 0.3])
     assert np.isnan(nothing.mean_confidence) and "none of the 2 points was labeled" in labeling_doubt(nothing)
-    assert labeling_doubt(labeled([], [])) is None  # no points, nothing to doubt
+    assert "no point in its 1 frames" in labeling_doubt(labeled([], []))  # a file whose markers are all invalid
     # An untrained model takes every point for a ghost: romo.label warns, romo label says so on stderr.
     cloud = unlabeled_c3d(tmp_path / "a.c3d", frames=12)
     with pytest.warns(UserWarning, match="none of the .* points was labeled"):

@@ -75,13 +75,13 @@ LOW_MEAN_CONFIDENCE = 0.65
 
 
 def labeling_doubt(labeled: LabeledTake, threshold: float = LOW_MEAN_CONFIDENCE) -> str | None:
-    """A warning for labels to check by eye: no point labeled in a take that has points,
-    or the labels' mean confidence under `threshold`, as where the capture is not the
-    model's marker suit or not one actor. None when the labels look like those of the
-    model's own takes, or when the take has no point."""
+    """A warning for labels to check by eye: a take without points (a file whose markers
+    are all invalid), no point labeled, or the labels' mean confidence under `threshold`,
+    as where the capture is not the model's marker suit or not one actor. None when the
+    labels look like those of the model's own takes."""
     suit = f"takes of the model's own {len(labeled.marker_names)}-marker suit"
     if not len(labeled.point_labels):
-        return None
+        return f"the take has no point in its {labeled.markers.shape[0]} frames: nothing was labeled"
     if not (labeled.point_labels >= 0).any():
         return (f"none of the {len(labeled.point_labels)} points was labeled (all taken for ghosts; {suit} label "
                 f"most of theirs): is this capture of that suit, and in metres?")
