@@ -194,7 +194,8 @@ def _label(args: argparse.Namespace) -> int:
             failed += 1
             continue
         seen = (labeled.point_labels >= 0).mean() if len(labeled.point_labels) else 0.0
-        confidence = "" if math.isnan(labeled.mean_confidence) else f", mean confidence {labeled.mean_confidence:.2f}"
+        mean = labeled.mean_confidence
+        confidence = "" if math.isnan(mean) else f", mean confidence {mean:.2f}"
         print(f"{out}: {cap.n_frames} frames, {len(raw.points)} points, {100 * seen:.1f}% labeled{confidence}")
         doubt = labeling_doubt(labeled)
         if doubt:

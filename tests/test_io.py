@@ -164,7 +164,7 @@ def test_missing_c3d_extra_names_it(monkeypatch, tmp_path):
         write_c3d(tmp_path / "y.c3d", ["a"], np.zeros((1, 1, 3)), 100.0)
 
 
-def test_written_whole_or_not_at_all(tmp_path, monkeypatch):
+def test_written_whole_or_not_at_all(tmp_path):
     from romo.io.whole import written_whole
 
     target = tmp_path / "take.trc"

@@ -153,9 +153,9 @@ def test_weight_decay_shrinks_the_weight_matrices_alone():
     cfg = LabelerTrainConfig(task="hand", width=8, depth=1, k=4, hand_wrist_labels=True)
     torch.manual_seed(0)
     model = build_model(cfg)
-    assert isinstance(optimizer(model, cfg), torch.optim.Adam)  # 0: Adam, as the releases were trained
+    assert type(optimizer(model, cfg)) is torch.optim.Adam  # 0: Adam, as the releases were trained (AdamW is a subclass)
     opt = optimizer(model, dataclasses.replace(cfg, weight_decay=0.1, lr=0.5))
-    assert isinstance(opt, torch.optim.AdamW)
+    assert type(opt) is torch.optim.AdamW
     before = {n: q.detach().clone() for n, q in model.named_parameters()}
     for q in model.parameters():
         q.grad = torch.zeros_like(q)  # no gradient: only the decay moves a weight
