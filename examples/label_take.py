@@ -19,7 +19,7 @@ import romo
 from romo.bodies import default_template
 from romo.demo import procedural_motion
 from romo.eval.metrics import label_scores
-from romo.io.c3d import write_c3d
+from romo.io.c3d import read_c3d, write_c3d
 from romo.io.trc import write_trc
 from romo.synth.corrupt import CorruptionProfile
 from romo.synth.takes import make_take
@@ -96,6 +96,15 @@ def main(argv=None):
     back[np.all(back == 0, axis=-1)] = np.nan
     print(f"wrote {c3d_path} and {trc_path}; ezc3d reads the markers back to "
           f"{np.nanmax(np.abs(back - labeled.markers)) * 1000:.4f} mm")
+
+    # 7. The raw C3D labeled as `romo label` writes it: the capture with its trajectories
+    #    replaced by the labeled markers and, as *0, *1, ..., the points no label took; a
+    #    lab's file keeps its analog channels, events and model outputs too (like=).
+    capture = read_c3d(raw_path)
+    left = capture.unlabeled_points(from_file.point_labels)
+    write_c3d(out / "raw_labeled.c3d", names, from_file.markers, capture.rate, unlabeled=left, like=raw_path)
+    print(f"wrote {out / 'raw_labeled.c3d'}: {len(names)} labeled markers and {left.shape[1]} trajectories of "
+          f"{int(np.isfinite(left[..., 0]).sum())} points no label took")
     return labeled, from_file
 
 

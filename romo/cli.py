@@ -159,6 +159,25 @@ def _label_outputs(inputs: list[str], output: str, fmt: str | None) -> list[str]
     return paths
 
 
+def _write_labeled_c3d(out: str, path: str, cap, labeled) -> None:
+    """The capture `path` (read as cap) with its trajectories replaced by the labeled
+    markers and, as *0, *1, ..., the points no label took, in the trajectories they came
+    from; all else of the file kept (write_c3d's like=). Where ezc3d cannot copy the file
+    (py-c3d alone reads it), the markers and those points alone, and a note on stderr."""
+    from romo.io.c3d import write_c3d
+
+    unlabeled = cap.unlabeled_points(labeled.point_labels)
+    try:
+        write_c3d(out, labeled.marker_names, labeled.markers, cap.rate, unlabeled=unlabeled, like=path)
+    except ValueError as e:
+        if not str(e).startswith("like:"):
+            raise
+        write_c3d(out, labeled.marker_names, labeled.markers, cap.rate, unlabeled=unlabeled)
+        reason = str(e).removeprefix("like: ")
+        print(f"romo label: note: {out} holds the labeled markers and unlabeled points alone, not the rest of "
+              f"{path}: {reason}", file=sys.stderr)
+
+
 def _label(args: argparse.Namespace) -> int:
     import math
     import os
@@ -185,8 +204,10 @@ def _label(args: argparse.Namespace) -> int:
                 write_labeled_npz(out, raw, labeled)
             elif ext == ".trc":
                 write_trc(out, model.marker_names, labeled.markers, cap.rate)
-            else:
+            elif args.markers_only:
                 write_c3d(out, model.marker_names, labeled.markers, cap.rate)
+            else:
+                _write_labeled_c3d(out, path, cap, labeled)
         except (ValueError, OSError) as e:
             if len(outputs) == 1:
                 raise
@@ -417,6 +438,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="for one input: a .c3d, .trc or .npz file (npz: the markers with every input point, its "
                           "label and confidence) or a folder; for several: a folder, made if missing")
     lab.add_argument("--format", help="c3d (default), trc or npz: the files written into an output folder")
+    lab.add_argument("--markers-only", action="store_true",
+                     help="a C3D output holds the labeled markers alone (default: the input with its trajectories "
+                          "replaced by the labeled markers and the points left unlabeled; its analog channels, "
+                          "events, force platforms, model outputs, first frame and other parameters kept)")
     lab.add_argument("--model", help="a labeling model (default: the one shipped with romo)")
     lab.add_argument("--single-frame", action="store_true", help="no tracklets: every point labeled alone")
     lab.add_argument("--no-features", action="store_true", help="tracklets from positions only (lambda = 0)")

@@ -107,7 +107,7 @@ def test_labeling_example_and_notebook_run(tmp_path):
     out = subprocess.run([sys.executable, str(ROOT / "examples" / "label_take.py"), "--frames", "120", "--out", str(tmp_path)],
                          check=True, capture_output=True, text=True, timeout=300).stdout
     assert "labels from the C3D file: 100.0% the array's" in out
-    assert {p.name for p in tmp_path.iterdir()} == {"raw.c3d", "labeled.c3d", "labeled.trc"}
+    assert {p.name for p in tmp_path.iterdir()} == {"raw.c3d", "labeled.c3d", "labeled.trc", "raw_labeled.c3d"}
     ns = _run_notebook("labeling.ipynb")
     assert ns["labeled"].markers.shape == (240, 73, 3) and len(ns["trajectories"]) == 73
     body, hands = ns["scores"]["tracklets"]

@@ -114,6 +114,174 @@ def test_c3d_write_read_back(tmp_path, rng):
         write_c3d(path, names[:3], markers, 120.0)
 
 
+def _assert_same_points_per_frame(got, want, atol=1e-5):
+    """Two raw clouds (points (P, 3), offsets (T + 1,)) hold the same points in every frame, in any order."""
+    np.testing.assert_array_equal(got[1], want[1])
+    for t in range(len(want[1]) - 1):
+        a, b = want[1][t], want[1][t + 1]
+        rows = [p[a:b][np.lexsort(np.round(p[a:b] / atol).T[::-1])] for p in (got[0], want[0])]
+        np.testing.assert_allclose(rows[0], rows[1], atol=atol)
+
+
+def _capture_with_more(path, rng, T=12):
+    """A C3D file as a lab writes one, in metres: labeled markers A and B, an unlabeled
+    trajectory *0, a model output (POINT:ANGLES), two analog channels at 4x the point
+    rate, an event and a first frame of 100. Returns its points (T, 3, 3) metres, NaN unseen."""
+    ezc3d = pytest.importorskip("ezc3d")
+    c = ezc3d.c3d()
+    points = rng.normal(size=(T, 3, 3))
+    points[3:5, 2] = np.nan
+    data = np.ones((4, 4, T))
+    data[:3, :3] = np.nan_to_num(points).transpose(2, 1, 0)
+    data[:3, 3] = rng.uniform(-90, 90, (3, T))  # degrees, stored as a point
+    c["parameters"]["POINT"]["RATE"]["value"] = [100.0]
+    c["parameters"]["POINT"]["LABELS"]["value"] = ["A", "B", "*0", "LKneeAngles"]
+    c["parameters"]["POINT"]["UNITS"]["value"] = ["m"]
+    c.add_parameter("POINT", "ANGLES", ["LKneeAngles"])
+    c["data"]["points"] = data
+    residuals = np.zeros((1, 4, T))
+    residuals[0, 2, 3:5] = -1
+    c["data"]["meta_points"] = {"residuals": residuals, "camera_masks": np.zeros((7, 4, T), bool)}
+    c["parameters"]["ANALOG"]["RATE"]["value"] = [400.0]
+    c["parameters"]["ANALOG"]["LABELS"]["value"] = ["Fx", "Fz"]
+    c["data"]["analogs"] = rng.normal(size=(1, 2, 4 * T))
+    c.add_parameter("EVENT", "USED", [1])
+    c.add_parameter("EVENT", "LABELS", ["Foot Strike"])
+    c.add_parameter("EVENT", "TIMES", np.array([[0.0], [1.05]]))
+    c["header"]["points"]["first_frame"] = 100
+    c.write(str(path))
+    return points
+
+
+def test_c3d_written_like_its_capture_keeps_the_rest_of_it(tmp_path, rng):
+    ezc3d = pytest.importorskip("ezc3d")
+    src = tmp_path / "capture.c3d"
+    _capture_with_more(src, rng)
+    before = src.read_bytes()
+    cap = read_c3d(src)
+    raw = cap.raw_take()
+    # A labeling that calls the second point of each frame a ghost and puts the rest on X and Y.
+    labels = np.zeros(len(raw.points), np.int64)
+    for t in range(cap.n_frames):
+        a, b = raw.offsets[t], raw.offsets[t + 1]
+        labels[a:b] = [-1, 0, 1][:b - a] if b - a == 3 else [0, -1][:b - a]
+    markers = np.full((cap.n_frames, 2, 3), np.nan, np.float32)
+    for t in range(cap.n_frames):
+        for label in (0, 1):
+            pick = np.nonzero(labels[raw.offsets[t]:raw.offsets[t + 1]] == label)[0]
+            if len(pick):
+                markers[t, label] = raw.points[raw.offsets[t] + pick[0]]
+    unlabeled = cap.unlabeled_points(labels)
+    out = tmp_path / "labeled.c3d"
+    write_c3d(out, ["X", "Y"], markers, cap.rate, unlabeled=unlabeled, like=src)
+    assert src.read_bytes() == before  # only read
+    back = read_c3d(out)
+    assert back.marker_names == ("X", "Y") and back.rate == 100.0 and back.units == "m"
+    np.testing.assert_allclose(back.markers, markers, atol=1e-6, equal_nan=True)
+    np.testing.assert_allclose(back.unlabeled, unlabeled, atol=1e-6, equal_nan=True)
+    # every point of the capture is in the file written, labeled or not
+    _assert_same_points_per_frame(back.raw_cloud(), cap.raw_cloud())
+    old, new = ezc3d.c3d(str(src)), ezc3d.c3d(str(out))
+    np.testing.assert_array_equal(new["data"]["analogs"], old["data"]["analogs"])
+    assert list(new["parameters"]["ANALOG"]["LABELS"]["value"]) == ["Fx", "Fz"]
+    np.testing.assert_array_equal(new["parameters"]["EVENT"]["TIMES"]["value"], old["parameters"]["EVENT"]["TIMES"]["value"])
+    assert new["header"]["points"]["first_frame"] == 100
+    labels_out = [s.strip() for s in new["parameters"]["POINT"]["LABELS"]["value"]]
+    assert labels_out == ["X", "Y"] + [f"*{u}" for u in range(unlabeled.shape[1])] + ["LKneeAngles"]
+    np.testing.assert_allclose(new["data"]["points"][:3, -1], old["data"]["points"][:3, 3], atol=1e-4)
+    assert "LKneeAngles" not in back.marker_names  # still a model output, not a marker
+
+
+def test_c3d_written_like_a_capture_past_255_points(tmp_path, rng):
+    """Labels past 255 go on in LABELS2, the model output last, when the file is written like another."""
+    ezc3d = pytest.importorskip("ezc3d")
+    src = tmp_path / "capture.c3d"
+    _capture_with_more(src, rng)
+    unlabeled = rng.normal(size=(12, 300, 3)).astype(np.float32)
+    out = tmp_path / "many.c3d"
+    write_c3d(out, ["X"], np.zeros((12, 1, 3)), 100.0, unlabeled=unlabeled, like=src)
+    back = read_c3d(out)
+    assert back.marker_names == ("X",) and back.unlabeled.shape == (12, 300, 3)
+    np.testing.assert_allclose(back.unlabeled, unlabeled, atol=1e-6)
+    P = ezc3d.c3d(str(out))["parameters"]["POINT"]
+    assert [s.strip() for s in P["LABELS2"]["value"]][-1] == "LKneeAngles" and int(P["USED"]["value"][0]) == 302
+
+
+def test_c3d_unlabeled_points_stay_in_the_trajectory_they_came_from(tmp_path, rng):
+    cap = read_c3d(_write_three(tmp_path / "c.c3d", rng))
+    points, offsets = cap.raw_cloud()
+    labels = np.zeros(len(points), np.int64)
+    labels[::2] = -1
+    left = cap.unlabeled_points(labels)
+    # raw_cloud's columns: the unlabeled trajectory *0, then A and B; rows of a frame in that order
+    columns = np.concatenate([cap.unlabeled, cap.markers], 1)
+    seen = np.isfinite(columns).all(-1)
+    where = np.argwhere(seen)[labels < 0]  # (frame, column) of each unlabeled point
+    kept_columns = np.unique(where[:, 1])
+    assert left.shape == (cap.n_frames, len(kept_columns), 3) and left.dtype == np.float32
+    expect = np.full(left.shape, np.nan, np.float32)
+    for t, col in where:
+        expect[t, np.searchsorted(kept_columns, col)] = columns[t, col]
+    np.testing.assert_array_equal(left, expect)
+    assert cap.unlabeled_points(np.zeros(len(points))).shape == (cap.n_frames, 0, 3)
+    with pytest.raises(ValueError, match="one per point of the raw cloud"):
+        cap.unlabeled_points(labels[:-1])
+
+
+def _write_three(path, rng):
+    """A C3D file of markers A, B and an unlabeled trajectory *0 (8 frames, some unseen)."""
+    points = rng.normal(size=(8, 3, 3)).astype(np.float32)
+    points[rng.random((8, 3)) < 0.25] = np.nan
+    write_c3d(path, ["A", "B", "*0"], points, 60.0)
+    return path
+
+
+def test_c3d_like_a_file_that_does_not_match_is_refused(tmp_path, rng):
+    src = tmp_path / "capture.c3d"
+    _capture_with_more(src, rng, T=12)
+    names, markers = ["X"], np.zeros((12, 1, 3))
+    out = tmp_path / "out.c3d"
+    for like, kwargs, message in ((src, dict(markers=np.zeros((11, 1, 3))), "12 point frames at 100 Hz, the markers 11"),
+                                  (src, dict(rate=50.0), "at 100 Hz, the markers 12 at 50 Hz"),
+                                  (tmp_path / "none.c3d", {}, "no such file")):
+        args = dict(marker_names=names, markers=markers, rate=100.0) | kwargs
+        with pytest.raises(ValueError, match="like: .*" + message):
+            write_c3d(out, like=like, **args)
+    broken = tmp_path / "broken.c3d"
+    broken.write_bytes(src.read_bytes()[:700])
+    with pytest.raises(ValueError, match="like: ezc3d cannot read"):
+        write_c3d(out, names, markers, 100.0, like=broken)
+    with pytest.raises(ValueError, match=r"unlabeled: expected \(12, U, 3\)"):
+        write_c3d(out, names, markers, 100.0, unlabeled=np.zeros((12, 2)))
+    assert not out.exists()
+
+
+@pytest.mark.shared_data
+def test_c3d_written_like_a_real_capture_keeps_its_analogs_model_outputs_and_first_frame(shared_data, tmp_path):
+    ezc3d = pytest.importorskip("ezc3d")
+    src = shared_data / "c3d" / "formats" / "others__FunctionalWalk.c3d"
+    cap = read_c3d(src)
+    points, offsets = cap.raw_cloud()
+    labels = np.full(len(points), -1)  # nothing labeled: every point goes back as it came
+    out = tmp_path / "walk.c3d"
+    names = ["X"]
+    write_c3d(out, names, np.full((cap.n_frames, 1, 3), np.nan), cap.rate, unlabeled=cap.unlabeled_points(labels),
+              like=src)
+    old, new = ezc3d.c3d(str(src)), ezc3d.c3d(str(out))
+    np.testing.assert_array_equal(new["data"]["analogs"], old["data"]["analogs"])
+    assert new["header"]["points"]["first_frame"] == old["header"]["points"]["first_frame"] == 479
+    assert set(old["parameters"]) <= set(new["parameters"])  # ezc3d adds its own groups
+    model = {v.strip() for g in ("ANGLES", "FORCES", "MOMENTS", "POWERS") for v in old["parameters"]["POINT"][g]["value"]}
+    old_labels = [s.strip() for s in old["parameters"]["POINT"]["LABELS"]["value"]]
+    new_labels = [s.strip() for s in new["parameters"]["POINT"]["LABELS"]["value"]]
+    kept = [m for m in old_labels if m in model]
+    assert len(kept) == 36 and new_labels[-len(kept):] == kept
+    for m in kept:
+        np.testing.assert_allclose(new["data"]["points"][:3, new_labels.index(m)],
+                                   old["data"]["points"][:3, old_labels.index(m)], atol=1e-3)
+    _assert_same_points_per_frame(read_c3d(out).raw_cloud(), (points, offsets))
+
+
 def test_trc(tmp_path):
     markers = np.array([[[0.1, 0.2, 0.3], [np.nan] * 3]])
     write_trc(tmp_path / "a.trc", ["A", "B"], markers, 100.0)

@@ -471,6 +471,30 @@ def test_a_capture_of_another_marker_set_is_in_doubt(shared_data):
     assert out.mean_confidence < 0.6
 
 
+@pytest.mark.shared_data
+def test_romo_label_keeps_what_it_can_of_a_capture(shared_data, tiny_model_file, tmp_path, capsys):
+    """A capture ezc3d copies keeps its analogs in the labeled C3D; one that only py-c3d
+    reads (a big-endian SGI file) gets the labeled markers and unlabeled points, and a note."""
+    ezc3d = pytest.importorskip("ezc3d")
+    from romo.cli import main
+    from romo.io.c3d import read_c3d
+
+    formats = shared_data / "c3d" / "formats"
+    walk, sgi = formats / "others__FunctionalWalk.c3d", formats / "c3d.org__sample02__sgi_real.c3d"
+    assert main(["label", str(walk), str(sgi), "-o", str(tmp_path), "--model", str(tiny_model_file)]) == 0
+    err = capsys.readouterr().err
+    assert "note:" in err and "sgi_real.c3d holds the labeled markers and unlabeled points alone" in err
+    assert "ezc3d cannot read" in err and "FunctionalWalk" not in err.split("note:")[1].split("\n")[0]
+    old, new = ezc3d.c3d(str(walk)), ezc3d.c3d(str(tmp_path / "others__FunctionalWalk.c3d"))
+    np.testing.assert_array_equal(new["data"]["analogs"], old["data"]["analogs"])
+    assert new["header"]["points"]["first_frame"] == 479
+    for path in (walk, sgi):
+        source = read_c3d(path).raw_cloud()
+        written = read_c3d(tmp_path / path.name).raw_cloud()
+        np.testing.assert_array_equal(written[1], source[1])
+        assert len(written[0]) == len(source[0])
+
+
 def test_empty_frames_and_an_empty_take():
     model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS})
     take = still_take(frames=6)
@@ -533,6 +557,23 @@ def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, 
         assert main(["label", str(a), str(b), "-o", str(out)] + model + (["--format", fmt] if fmt else [])) == 0
         assert sorted(p.name for p in out.iterdir()) == ["a" + ext, "b" + ext]
     assert read_c3d(tmp_path / "out_None" / "b.c3d").n_frames == 12
+    # A C3D output holds every point of its input: the labeled markers, and the points no
+    # label took in the trajectories they came from (this untrained model labels few).
+    written = read_c3d(tmp_path / "out_None" / "a.c3d")
+    assert written.marker_names == tuple(load_model(tiny_model_file).marker_names)
+    cloud, offsets = written.raw_cloud()
+    np.testing.assert_array_equal(offsets, capture.raw_cloud()[1])
+    source = capture.raw_cloud()[0]
+    for t in range(len(offsets) - 1):
+        frame = [p[offsets[t]:offsets[t + 1]] for p in (cloud, source)]
+        frame = [f[np.lexsort(np.round(f * 1e4).T[::-1])] for f in frame]
+        np.testing.assert_allclose(frame[0], frame[1], atol=1e-5)
+    assert written.unlabeled.shape[1] > 0
+    # --markers-only: the labeled markers alone.
+    assert main(["label", str(a), "-o", str(tmp_path / "only.c3d"), "--markers-only"] + model) == 0
+    only = read_c3d(tmp_path / "only.c3d")
+    assert len(only.marker_names) == 73 and only.unlabeled.shape[1] == 0
+    np.testing.assert_array_equal(only.markers, written.markers)
     assert (a.read_bytes(), b.read_bytes()) == before
     capsys.readouterr()
     # Bad outputs are refused before anything is labeled.

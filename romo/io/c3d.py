@@ -66,13 +66,33 @@ class C3dCapture:
     def n_frames(self) -> int:
         return self.markers.shape[0]
 
+    def _columns(self, include_labeled: bool) -> np.ndarray:
+        """(T, U (+ N), 3) the trajectories the raw cloud is made of: the unlabeled ones, then the labeled."""
+        return np.concatenate([self.unlabeled] + ([self.markers] if include_labeled else []), axis=1)
+
     def raw_cloud(self, include_labeled: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """All points seen in each frame as a raw cloud: points (P, 3) float32, offsets (T + 1,)."""
-        parts = [self.unlabeled] + ([self.markers] if include_labeled else [])
-        allp = np.concatenate(parts, axis=1) if parts else np.zeros((self.n_frames, 0, 3), np.float32)
-        seen = np.isfinite(allp).all(-1)
+        """All points seen in each frame as a raw cloud: points (P, 3) float32, offsets (T + 1,);
+        in each frame, the unlabeled trajectories' points first, then the labeled ones', in file order."""
+        columns = self._columns(include_labeled)
+        seen = np.isfinite(columns).all(-1)
         offsets = np.r_[0, np.cumsum(seen.sum(1))].astype(np.int64)
-        return allp[seen].astype(np.float32), offsets
+        return columns[seen].astype(np.float32), offsets
+
+    def unlabeled_points(self, point_labels: np.ndarray, include_labeled: bool = True) -> np.ndarray:
+        """(T, K, 3) float32 metres, NaN elsewhere: the points of raw_cloud(include_labeled)
+        whose label in point_labels (P,) is -1 (a ghost, or a marker of another suit), each
+        kept in the file's trajectory it came from; the K trajectories that keep any point,
+        in raw_cloud's order. write_c3d(..., unlabeled=) writes them beside the labels."""
+        columns = self._columns(include_labeled)
+        seen = np.isfinite(columns).all(-1)
+        point_labels = np.asarray(point_labels)
+        if point_labels.shape != (int(seen.sum()),):
+            raise ValueError(f"point_labels: expected ({int(seen.sum())},), one per point of the raw cloud, "
+                             f"got {point_labels.shape}")
+        left = np.zeros(seen.shape, bool)
+        left[seen] = point_labels < 0
+        out = np.where(left[..., None], columns, np.nan).astype(np.float32)
+        return out[:, left.any(0)]
 
     def raw_take(self, include_labeled: bool = True) -> RawTake:
         """raw_cloud as a RawTake (points (P, 3) float32 metres, offsets (T + 1,)) at the capture's rate.
@@ -89,18 +109,11 @@ def _ezc3d_read(path):
     ezc3d = _need("ezc3d")
     c = ezc3d.c3d(path)
     P = c["parameters"]["POINT"]
-    labels = list(P["LABELS"]["value"]) if "LABELS" in P else []
-    for extra in ("LABELS2", "LABELS3", "LABELS4"):
-        if extra in P:
-            labels += list(P[extra]["value"])
+    labels = _point_labels(P)
     pts = np.asarray(c["data"]["points"][:3], np.float64).transpose(2, 1, 0)  # (T, M, 3), NaN = invalid
     units = P["UNITS"]["value"][0] if "UNITS" in P and len(P["UNITS"]["value"]) else ""
     rate = float(P["RATE"]["value"][0]) if "RATE" in P and len(P["RATE"]["value"]) else 0.0
-    model = set()
-    for g in MODEL_OUTPUT_GROUPS:
-        if g in P:
-            model.update(str(v).strip() for v in P[g]["value"])
-    return labels, pts, units, rate, model
+    return labels, pts, units, rate, _model_output_labels(P)
 
 
 def _pyc3d_read(path):
@@ -191,11 +204,27 @@ def read_c3d(path: str | os.PathLike, up: str = "z") -> C3dCapture:
 
 
 def write_c3d(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: float,
-              residuals: np.ndarray | None = None) -> None:
-    """Writes labeled markers (T, N, 3) in metres (NaN: not seen) to a C3D file in millimetres.
+              residuals: np.ndarray | None = None, *, unlabeled: np.ndarray | None = None,
+              like: str | os.PathLike | None = None) -> None:
+    """Writes labeled markers (T, N, 3) in metres (NaN: not seen) to a C3D file.
 
     NaN gaps become invalid points (residual -1); `residuals` (T, N) in metres, else 0 for
-    seen points. Written whole: a temporary file, then renamed.
+    seen points. unlabeled: (T, U, 3) metres, more trajectories written after the markers
+    as ``*0`` .. ``*U-1`` (the points no label took: C3dCapture.unlabeled_points).
+
+    like: a C3D file (only read; ezc3d must read it) whose frames these are. The file
+    written is that capture with its point trajectories replaced: it keeps the analog
+    channels, events, force platforms and every other parameter group, the first frame,
+    the points that are model outputs (POINT:ANGLES, FORCES, MOMENTS, POWERS, SCALARS,
+    REACTIONS; after the trajectories, as they were) and POINT:UNITS (the markers are
+    written in them; none: mm). Without it: a file of the markers alone, in mm.
+
+    Written whole: a temporary file, then renamed.
+
+    Raises:
+        ValueError: shapes that do not match or a rate not > 0; with like, a message
+            starting "like:" where ezc3d cannot read that file or write its content back,
+            or where it has another point frame count or rate.
     """
     ezc3d = _need("ezc3d")
     markers = np.asarray(markers, np.float64)
@@ -205,16 +234,114 @@ def write_c3d(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: 
     if not rate > 0:
         raise ValueError(f"rate: expected > 0, got {rate}")
     T, N, _ = markers.shape
-    seen = np.isfinite(markers).all(-1)
-    c = ezc3d.c3d()
-    c["parameters"]["POINT"]["RATE"]["value"] = [float(rate)]
-    c["parameters"]["POINT"]["LABELS"]["value"] = names
-    c["parameters"]["POINT"]["UNITS"]["value"] = ["mm"]
-    data = np.ones((4, N, T))
-    data[:3] = np.where(seen[..., None], markers * 1000.0, 0.0).transpose(2, 1, 0)
+    if residuals is not None and np.shape(residuals) != (T, N):
+        raise ValueError(f"residuals: expected ({T}, {N}), got {np.shape(residuals)}")
+    if unlabeled is not None:
+        unlabeled = np.asarray(unlabeled, np.float64)
+        if unlabeled.ndim != 3 or unlabeled.shape[0] != T or unlabeled.shape[2] != 3:
+            raise ValueError(f"unlabeled: expected ({T}, U, 3), got {unlabeled.shape}")
+        names = names + [f"*{u}" for u in range(unlabeled.shape[1])]
+        markers = np.concatenate([markers, unlabeled], 1)
+        if residuals is not None:
+            residuals = np.concatenate([np.asarray(residuals, np.float64), np.zeros(unlabeled.shape[:2])], 1)
+    c = ezc3d.c3d() if like is None else _like(ezc3d, like, T, rate)
+    P = c["parameters"]["POINT"]
+    unit = _units_of(P) if like is not None else "mm"
+    data, res, masks = _point_arrays(markers, residuals, 1.0 / UNIT_SCALE[unit])
+    descriptions = [""] * len(names)
+    if like is not None:  # the model outputs follow, as the file holds them
+        more = _model_outputs(c)
+        names, descriptions = names + more[0], descriptions + more[1]
+        data, res, masks = (np.concatenate([a, b], 1) for a, b in zip((data, res, masks), more[2:]))
+        for extra in ("LABELS2", "LABELS3", "LABELS4", "DESCRIPTIONS2", "DESCRIPTIONS3", "DESCRIPTIONS4"):
+            P.pop(extra, None)  # ezc3d writes the labels past 255 into LABELS2 itself
+    for key, value in (("UNITS", [unit]), ("RATE", [float(rate)]), ("LABELS", names), ("DESCRIPTIONS", descriptions)):
+        if key in P:
+            P[key]["value"] = value
+        else:
+            c.add_parameter("POINT", key, value)
     c["data"]["points"] = data
-    res = np.zeros((1, N, T)) if residuals is None else np.asarray(residuals, np.float64).T[None] * 1000.0
-    res[0][~seen.T] = -1.0
-    c["data"]["meta_points"] = {"residuals": res, "camera_masks": np.zeros((7, N, T), bool)}
+    c["data"]["meta_points"] = {"residuals": res, "camera_masks": masks}
     with written_whole(path, ".c3d") as tmp:
-        c.write(tmp)
+        try:
+            c.write(tmp)
+        except Exception as e:  # ezc3d's checks of the rest of a file it read (ValueError, RuntimeError, ...)
+            if like is None:
+                raise
+            raise ValueError(f"like: ezc3d cannot write the rest of {os.fspath(like)} back ({e})") from None
+
+
+def _point_arrays(markers: np.ndarray, residuals: np.ndarray | None, scale: float):
+    """ezc3d's points (4, M, T), residuals (1, M, T) and camera masks (7, M, T) of markers
+    (T, M, 3) metres (NaN: not seen, residual -1) and residuals (T, M) metres or None (0),
+    in the file's units (scale: file units per metre)."""
+    T, M, _ = markers.shape
+    seen = np.isfinite(markers).all(-1)
+    data = np.ones((4, M, T))
+    data[:3] = np.where(seen[..., None], markers * scale, 0.0).transpose(2, 1, 0)
+    res = np.zeros((1, M, T)) if residuals is None else np.asarray(residuals, np.float64).T[None] * scale
+    res[0][~seen.T] = -1.0
+    return data, res, np.zeros((7, M, T), bool)
+
+
+def _model_output_labels(P) -> set[str]:
+    """The labels an ezc3d POINT group lists as model outputs (MODEL_OUTPUT_GROUPS)."""
+    return {str(v).strip() for g in MODEL_OUTPUT_GROUPS if g in P for v in P[g]["value"]}
+
+
+def _model_outputs(c):
+    """The points of an ezc3d c3d that are model outputs, as stored: labels, descriptions,
+    points (4, K, T), residuals (1, K, T) and camera masks (7, K, T)."""
+    P = c["parameters"]["POINT"]
+    labels, descriptions = _point_labels(P), _point_strings(P, "DESCRIPTIONS")
+    model = _model_output_labels(P)
+    keep = [i for i, label in enumerate(labels) if label.strip() in model]
+    T = np.shape(c["data"]["points"])[2]
+    meta = c["data"].get("meta_points", {})
+    res = np.asarray(meta["residuals"], np.float64)[:, keep] if "residuals" in meta else np.zeros((1, len(keep), T))
+    masks = np.asarray(meta["camera_masks"], bool)[:, keep] if "camera_masks" in meta else np.zeros((7, len(keep), T), bool)
+    return ([labels[i].strip() for i in keep], [descriptions[i] if i < len(descriptions) else "" for i in keep],
+            np.asarray(c["data"]["points"], np.float64)[:, keep], res, masks)
+
+
+def _point_strings(P, name: str) -> list[str]:
+    """A POINT string list parameter with its continuations (NAME2, NAME3, NAME4: past 255 points)."""
+    out = []
+    for key in (name, name + "2", name + "3", name + "4"):
+        if key in P:
+            out += [str(v) for v in P[key]["value"]]
+    return out
+
+
+def _point_labels(P) -> list[str]:
+    """POINT:LABELS of an ezc3d parameter group, with LABELS2.. (past 255 points)."""
+    return _point_strings(P, "LABELS")
+
+
+def _units_of(P) -> str:
+    """POINT:UNITS of an ezc3d parameter group, lower case ('mm' when absent, the C3D default)."""
+    unit = str(P["UNITS"]["value"][0]).strip().lower() if "UNITS" in P and len(P["UNITS"]["value"]) else ""
+    if unit and unit not in UNIT_SCALE:
+        raise ValueError(f"unknown POINT:UNITS {unit!r}; expected one of {sorted(UNIT_SCALE)}")
+    return unit or "mm"
+
+
+def _like(ezc3d, like, T: int, rate: float):
+    """ezc3d's c3d of the file `like`, checked to have T point frames at `rate` Hz."""
+    like = os.fspath(like)
+    if not os.path.isfile(like):
+        raise ValueError(f"like: {like}: no such file")
+    try:
+        c = ezc3d.c3d(like)
+    except Exception as e:  # ezc3d raises RuntimeError or IndexError on what it cannot parse
+        raise ValueError(f"like: ezc3d cannot read {like} ({e})") from None
+    P = c["parameters"]["POINT"]
+    frames = np.shape(c["data"]["points"])[2]
+    like_rate = float(P["RATE"]["value"][0]) if "RATE" in P and len(P["RATE"]["value"]) else 0.0
+    if frames != T or not np.isclose(like_rate, rate, rtol=1e-6):
+        raise ValueError(f"like: {like} has {frames} point frames at {like_rate:g} Hz, the markers {T} at {rate:g} Hz")
+    try:
+        _units_of(P)
+    except ValueError as e:
+        raise ValueError(f"like: {like}: {e}") from None
+    return c
