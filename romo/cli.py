@@ -70,7 +70,8 @@ def _train(args: argparse.Namespace) -> int:
 
         torch.set_num_threads(args.threads)
     cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
-                             depth=args.depth, lr=args.lr, weight_decay=args.weight_decay, profile=args.profile,
+                             depth=args.depth, lr=args.lr, weight_decay=args.weight_decay, dropout=args.dropout,
+                             profile=args.profile,
                              align=args.align, seed=args.seed, grad_clip=args.grad_clip,
                              hand_placement=args.hand_placement, hand_frame=args.hand_frame,
                              hand_noise_deg=args.hand_noise_deg, init_from=args.init_from,
@@ -348,6 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--lr", type=float, default=1e-3, help="Adam learning rate")
     train.add_argument("--weight-decay", type=float, default=0.0,
                        help="AdamW's decoupled weight decay (0, the default: Adam without it)")
+    train.add_argument("--dropout", type=float, default=0.0,
+                       help="share of each block's residual output zeroed in training (default 0)")
     train.add_argument("--batch-frames", type=int, default=32)
     train.add_argument("--width", type=int, default=64)
     train.add_argument("--depth", type=int, default=2)

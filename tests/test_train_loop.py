@@ -166,6 +166,40 @@ def test_weight_decay_shrinks_the_weight_matrices_alone():
     assert any(q.ndim < 2 for q in model.parameters()) and any(q.ndim >= 2 for q in model.parameters())
 
 
+@pytest.mark.parametrize("bad", [-0.1, 1.0, float("nan")])
+def test_dropout_is_checked(bad):
+    with pytest.raises(ValueError, match="dropout"):
+        LabelerTrainConfig(dropout=bad)
+
+
+@pytest.mark.parametrize("task", ["hand", "segmenter", "hand_aligner"])
+def test_dropout_acts_in_training_alone(task):
+    """A net with dropout: two training-mode passes differ, eval mode is the same net as
+    without dropout (same parameters, same outputs), so a model file never carries it."""
+    from romo.train.loop import build_model
+
+    cfg = LabelerTrainConfig(task=task, width=16, depth=1, k=4)
+    torch.manual_seed(0)
+    plain = build_model(cfg)
+    torch.manual_seed(0)
+    dropped = build_model(dataclasses.replace(cfg, dropout=0.3))
+    assert plain.state_dict().keys() == dropped.state_dict().keys()
+    for a, b in zip(plain.state_dict().values(), dropped.state_dict().values()):
+        torch.testing.assert_close(a, b)
+    g = torch.Generator().manual_seed(1)
+    points = torch.randn(3, 20, 3, generator=g) * 0.1
+    mask = torch.ones(3, 20, dtype=torch.bool)
+    mask[1, 15:] = False
+    out = lambda net: net(points, mask)[-1] if task == "hand" else net(points, mask)  # noqa: E731
+    out = (lambda net: net.predict(points, mask)[0]) if task == "hand_aligner" else out
+    with torch.no_grad():
+        dropped.train()
+        first, second = out(dropped), out(dropped)
+        assert not torch.allclose(first, second)
+        dropped.eval(), plain.eval()
+        torch.testing.assert_close(out(dropped), out(plain))
+
+
 @pytest.mark.shared_data
 def test_a_run_can_start_from_a_shipped_models_net(shared_data, tmp_path):
     from romo.labeling.model import DEFAULT_MODEL, LabelingModel, load_model

@@ -71,13 +71,14 @@ class AlignmentNet(nn.Module):
     projects M onto SO(3) before use.
     """
 
-    def __init__(self, width: int = 64, depth: int = 2, k: int = 16, n_neighbours: int = 8, axes: tuple = (1, 2)):
+    def __init__(self, width: int = 64, depth: int = 2, k: int = 16, n_neighbours: int = 8, axes: tuple = (1, 2),
+                 dropout: float = 0.0):
         super().__init__()
         if tuple(axes) not in ((1, 2), (0, 1), (0, 2)):
             raise ValueError(f"AlignmentNet: axes must be (1, 2), (0, 1) or (0, 2), got {axes}")
         self.axes = tuple(axes)
         self.n_neighbours = n_neighbours
-        self.encoder = PointEncoder(1 + n_neighbours + len(QUANTILES), width, depth, k)
+        self.encoder = PointEncoder(1 + n_neighbours + len(QUANTILES), width, depth, k, dropout=dropout)
         self.head = nn.Sequential(nn.Linear(width, width), nn.GELU(), nn.Linear(width, 3))
 
     def predict(self, points: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -16,9 +16,10 @@ class LabelerNet(nn.Module):
     dustbin score is learned (SuperGlue's alpha).
     """
 
-    def __init__(self, n_labels: int, width: int = 64, depth: int = 2, k: int = 16, iters: int = 20):
+    def __init__(self, n_labels: int, width: int = 64, depth: int = 2, k: int = 16, iters: int = 20,
+                 dropout: float = 0.0):
         super().__init__()
-        self.encoder = PointEncoder(3, width, depth, k)
+        self.encoder = PointEncoder(3, width, depth, k, dropout=dropout)
         self.proj = nn.Linear(width, width)
         self.labels = nn.Parameter(torch.randn(n_labels, width) / width**0.5)
         self.dustbin = nn.Parameter(torch.tensor(1.0))

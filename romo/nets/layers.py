@@ -57,11 +57,13 @@ class EdgeConv(nn.Module):
     The first layer is linear, so W [x_i, x_j - x_i] = A x_i + B x_j: both products are
     taken per point and only the sum and GELU run per edge (k times fewer matrix
     products than on the concatenated edge features, and no (B, n, k, 2d) tensor).
+    dropout: the share of the output zeroed in training (torch's dropout; none in eval mode).
     """
 
-    def __init__(self, d_in: int, d_out: int, k: int = 16):
+    def __init__(self, d_in: int, d_out: int, k: int = 16, dropout: float = 0.0):
         super().__init__()
         self.k = k
+        self.dropout = dropout
         self.centre = nn.Linear(d_in, d_out)
         self.neighbour = nn.Linear(d_in, d_out, bias=False)
         self.out = nn.Sequential(nn.LayerNorm(d_out), nn.Linear(d_out, d_out))
@@ -81,15 +83,17 @@ class EdgeConv(nn.Module):
             a = centre[:, :, None] + nb.gather(1, idx.reshape(B, n * self.k, 1).expand(B, n * self.k, d)).view(B, n, self.k, d)
             hi, lo = a.amax(2), a.amin(2)
         h = torch.maximum(nn.functional.gelu(hi), nn.functional.gelu(lo))
-        return self.out(h) * mask[..., None]
+        return nn.functional.dropout(self.out(h), self.dropout, self.training) * mask[..., None]
 
 
 class SelfAttentionBlock(nn.Module):
     """Global self-attention over the valid points with a feed-forward layer (pre-norm,
-    residual). (B, n, d) -> (B, n, d)."""
+    residual). (B, n, d) -> (B, n, d). dropout: the share of each residual branch's output
+    zeroed in training (none in eval mode)."""
 
-    def __init__(self, d: int, heads: int = 4):
+    def __init__(self, d: int, heads: int = 4, dropout: float = 0.0):
         super().__init__()
+        self.dropout = dropout
         self.norm1, self.norm2 = nn.LayerNorm(d), nn.LayerNorm(d)
         self.attn = nn.MultiheadAttention(d, heads, batch_first=True)
         self.ff = nn.Sequential(nn.Linear(d, 2 * d), nn.GELU(), nn.Linear(2 * d, d))
@@ -105,8 +109,9 @@ class SelfAttentionBlock(nn.Module):
         # A frame with no valid point would attend to nothing (NaN): let it attend to all.
         keep = mask | ~mask.any(1, keepdim=True)
         o = nn.functional.scaled_dot_product_attention(split(q), split(k), split(v), attn_mask=keep[:, None, None, :])
-        x = x + self.attn.out_proj(o.transpose(1, 2).reshape(B, n, d))
-        x = x + self.ff(self.norm2(x))
+        drop = lambda t: nn.functional.dropout(t, self.dropout, self.training)  # noqa: E731
+        x = x + drop(self.attn.out_proj(o.transpose(1, 2).reshape(B, n, d)))
+        x = x + drop(self.ff(self.norm2(x)))
         return x * mask[..., None]
 
 
@@ -117,18 +122,20 @@ class PointEncoder(nn.Module):
     The first local layer takes its neighbours in space (the k nearest points by
     `positions`, as DGCNN's first layer does), so the local shape around each marker
     enters before any global mixing; later local layers take them in feature space.
-    positions default to the inputs themselves (when those are coordinates).
+    positions default to the inputs themselves (when those are coordinates). dropout:
+    each block's (training only; 0 leaves the network as it was).
     """
 
-    def __init__(self, d_in: int = 3, width: int = 64, depth: int = 2, k: int = 16, heads: int = 4):
+    def __init__(self, d_in: int = 3, width: int = 64, depth: int = 2, k: int = 16, heads: int = 4,
+                 dropout: float = 0.0):
         super().__init__()
         # Non-linear from the start: a linear embedding followed by the LayerNorms would
         # keep little more than each point's direction from the centre.
         self.embed = nn.Sequential(nn.Linear(d_in, width), nn.GELU(), nn.Linear(width, width))
         self.blocks = nn.ModuleList()
         for _ in range(depth):
-            self.blocks.append(EdgeConv(width, width, k))
-            self.blocks.append(SelfAttentionBlock(width, heads))
+            self.blocks.append(EdgeConv(width, width, k, dropout))
+            self.blocks.append(SelfAttentionBlock(width, heads, dropout))
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor, positions: torch.Tensor | None = None) -> torch.Tensor:
         h = self.embed(x) * mask[..., None]

@@ -12,9 +12,9 @@ CLASSES = ("body", "left_hand", "right_hand", "ghost")
 class SegmentationNet(nn.Module):
     """(B, n, 3) aligned points + mask -> (B, n, 4) class logits (CLASSES)."""
 
-    def __init__(self, width: int = 64, depth: int = 2, k: int = 16):
+    def __init__(self, width: int = 64, depth: int = 2, k: int = 16, dropout: float = 0.0):
         super().__init__()
-        self.encoder = PointEncoder(3, width, depth, k)
+        self.encoder = PointEncoder(3, width, depth, k, dropout=dropout)
         self.head = nn.Linear(width, len(CLASSES))
 
     def forward(self, points: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:

@@ -59,6 +59,8 @@ class LabelerTrainConfig:
     weight_decay: AdamW's decoupled weight decay of the weight matrices (per step, lr times
         it; biases, norms and the dustbin score are left alone); 0: Adam, as every release's
         nets were trained.
+    dropout: the share of each residual branch's output of the net's blocks zeroed in
+        training (romo.nets.layers.PointEncoder); 0, as every release's nets were trained.
     lr decays by a cosine from lr to lr / 100 over the steps; gradients are clipped to
     a norm of grad_clip (0: no clipping).
     hand_placement: metres, the actors' hand-marker placement noise (None: the default
@@ -109,6 +111,7 @@ class LabelerTrainConfig:
     batch_frames: int = 32
     lr: float = 1e-3
     weight_decay: float = 0.0
+    dropout: float = 0.0
     width: int = 64
     depth: int = 2
     k: int = 16
@@ -156,6 +159,8 @@ class LabelerTrainConfig:
             raise ValueError(f"LabelerTrainConfig.hand_frame: expected 'wrist', 'own' or 'body', got {self.hand_frame!r}")
         if not 0 <= self.weight_decay < np.inf:
             raise ValueError(f"LabelerTrainConfig.weight_decay: expected finite >= 0, got {self.weight_decay}")
+        if not 0 <= self.dropout < 1:
+            raise ValueError(f"LabelerTrainConfig.dropout: expected a share in [0, 1), got {self.dropout}")
         for name in ("hand_noise_deg", "finger_flex_deg"):
             if not 0 <= getattr(self, name) < np.inf:
                 raise ValueError(f"LabelerTrainConfig.{name}: expected finite degrees >= 0, got {getattr(self, name)}")
@@ -347,10 +352,11 @@ def build_model(cfg: LabelerTrainConfig):
     from romo.nets.segment import SegmentationNet
 
     if cfg.task in ROTATION_TASKS:  # a hand is flat: its frame follows its length and width (x, y)
-        return AlignmentNet(cfg.width, cfg.depth, cfg.k, axes=(0, 1) if cfg.task == "hand_aligner" else (1, 2))
+        return AlignmentNet(cfg.width, cfg.depth, cfg.k, axes=(0, 1) if cfg.task == "hand_aligner" else (1, 2),
+                            dropout=cfg.dropout)
     if cfg.task == "segmenter":
-        return SegmentationNet(cfg.width, cfg.depth, cfg.k)
-    return LabelerNet(n_labels(cfg), cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters)
+        return SegmentationNet(cfg.width, cfg.depth, cfg.k, dropout=cfg.dropout)
+    return LabelerNet(n_labels(cfg), cfg.width, cfg.depth, cfg.k, cfg.sinkhorn_iters, dropout=cfg.dropout)
 
 
 
