@@ -175,7 +175,8 @@ def test_dropout_is_checked(bad):
 @pytest.mark.parametrize("task", ["hand", "segmenter", "hand_aligner"])
 def test_dropout_acts_in_training_alone(task):
     """A net with dropout: two training-mode passes differ, eval mode is the same net as
-    without dropout (same parameters, same outputs), so a model file never carries it."""
+    without dropout (same parameters, same outputs): a model bundled from such a run
+    labels as that net would without it (romo.labeling.model puts its nets in eval mode)."""
     from romo.train.loop import build_model
 
     cfg = LabelerTrainConfig(task=task, width=16, depth=1, k=4)
@@ -190,8 +191,13 @@ def test_dropout_acts_in_training_alone(task):
     points = torch.randn(3, 20, 3, generator=g) * 0.1
     mask = torch.ones(3, 20, dtype=torch.bool)
     mask[1, 15:] = False
-    out = lambda net: net(points, mask)[-1] if task == "hand" else net(points, mask)  # noqa: E731
-    out = (lambda net: net.predict(points, mask)[0]) if task == "hand_aligner" else out
+
+    def out(net):
+        """The net's output: the hand net's log assignment, the segmenter's logits, the hand aligner's M."""
+        if task == "hand_aligner":
+            return net.predict(points, mask)[0]
+        return net(points, mask)[-1] if task == "hand" else net(points, mask)
+
     with torch.no_grad():
         dropped.train()
         first, second = out(dropped), out(dropped)
