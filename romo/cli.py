@@ -71,8 +71,7 @@ def _train(args: argparse.Namespace) -> int:
         torch.set_num_threads(args.threads)
     cfg = LabelerTrainConfig(task=args.what, steps=args.steps, batch_frames=args.batch_frames, width=args.width,
                              depth=args.depth, lr=args.lr, weight_decay=args.weight_decay, dropout=args.dropout,
-                             profile=args.profile,
-                             align=args.align, seed=args.seed, grad_clip=args.grad_clip,
+                             profile=args.profile, align=args.align, seed=args.seed, grad_clip=args.grad_clip,
                              hand_placement=args.hand_placement, hand_frame=args.hand_frame,
                              hand_noise_deg=args.hand_noise_deg, init_from=args.init_from,
                              body_finger_share=args.body_finger_share, hand_wrist_share=args.hand_wrist_share,
@@ -165,14 +164,12 @@ def _write_labeled_c3d(out: str, path: str, cap, labeled) -> None:
     markers and, as *0, *1, ..., the points no label took, in the trajectories they came
     from; all else of the file kept (write_c3d's like=). Where ezc3d cannot copy the file
     (py-c3d alone reads it), the markers and those points alone, and a note on stderr."""
-    from romo.io.c3d import write_c3d
+    from romo.io.c3d import LikeFileError, write_c3d
 
     unlabeled = cap.unlabeled_points(labeled.point_labels)
     try:
         write_c3d(out, labeled.marker_names, labeled.markers, cap.rate, unlabeled=unlabeled, like=path)
-    except ValueError as e:
-        if not str(e).startswith("like:"):
-            raise
+    except LikeFileError as e:
         write_c3d(out, labeled.marker_names, labeled.markers, cap.rate, unlabeled=unlabeled)
         reason = str(e).removeprefix("like: ")
         print(f"romo label: note: {out} holds the labeled markers and unlabeled points alone, not the rest of "

@@ -33,6 +33,23 @@ MODEL_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REAC
 _UNLABELED = re.compile(r"^\*\d+$|^$")
 
 
+class LikeFileError(ValueError):
+    """write_c3d(..., like=) cannot keep the rest of that file: missing, unreadable or not
+    writable back by ezc3d, or not the capture of these frames. Its message starts "like:"."""
+
+
+def _unit(units) -> str:
+    """A POINT:UNITS value as a key of UNIT_SCALE ('mm' when empty, the C3D default).
+
+    Raises:
+        ValueError: a unit UNIT_SCALE does not know.
+    """
+    unit = str(units).strip().lower()
+    if unit and unit not in UNIT_SCALE:
+        raise ValueError(f"unknown POINT:UNITS {units!r}; expected one of {sorted(UNIT_SCALE)}")
+    return unit or "mm"
+
+
 def _need(module: str):
     try:
         return __import__(module)
@@ -111,7 +128,7 @@ def _ezc3d_read(path):
     P = c["parameters"]["POINT"]
     labels = _point_labels(P)
     pts = np.asarray(c["data"]["points"][:3], np.float64).transpose(2, 1, 0)  # (T, M, 3), NaN = invalid
-    units = P["UNITS"]["value"][0] if "UNITS" in P and len(P["UNITS"]["value"]) else ""
+    units = (_point_strings(P, "UNITS") or [""])[0]
     rate = float(P["RATE"]["value"][0]) if "RATE" in P and len(P["RATE"]["value"]) else 0.0
     return labels, pts, units, rate, _model_output_labels(P)
 
@@ -178,10 +195,10 @@ def read_c3d(path: str | os.PathLike, up: str = "z") -> C3dCapture:
             raise ValueError(f"{path}: cannot read this C3D file (py-c3d: {first}; ezc3d: {e})") from None
     M = pts.shape[1]
     labels = (labels + [""] * M)[:M]  # POINT:USED may be below the label count, or above it
-    unit = str(units).strip().lower()
-    if unit and unit not in UNIT_SCALE:
-        raise ValueError(f"{path}: unknown POINT:UNITS {units!r}; expected one of {sorted(UNIT_SCALE)}")
-    pts = pts * UNIT_SCALE.get(unit, 0.001)
+    try:
+        pts = pts * UNIT_SCALE[_unit(units)]
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
     pts[np.all(pts == 0, axis=-1)] = np.nan  # an all-zero point is the legacy 'invalid'
     if up == "y":
         pts = pts @ Y_UP_TO_Z_UP.T
@@ -222,9 +239,10 @@ def write_c3d(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: 
     Written whole: a temporary file, then renamed.
 
     Raises:
-        ValueError: shapes that do not match or a rate not > 0; with like, a message
-            starting "like:" where ezc3d cannot read that file or write its content back,
-            or where it has another point frame count or rate.
+        ValueError: shapes that do not match or a rate not > 0.
+        LikeFileError (a ValueError, its message starting "like:"): ezc3d cannot read
+            the `like` file or write its content back, or it has another point frame
+            count or rate.
     """
     ezc3d = _need("ezc3d")
     markers = np.asarray(markers, np.float64)
@@ -244,9 +262,8 @@ def write_c3d(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: 
         markers = np.concatenate([markers, unlabeled], 1)
         if residuals is not None:
             residuals = np.concatenate([np.asarray(residuals, np.float64), np.zeros(unlabeled.shape[:2])], 1)
-    c = ezc3d.c3d() if like is None else _like(ezc3d, like, T, rate)
+    c, unit = (ezc3d.c3d(), "mm") if like is None else _like(ezc3d, like, T, rate)
     P = c["parameters"]["POINT"]
-    unit = _units_of(P) if like is not None else "mm"
     data, res, masks = _point_arrays(markers, residuals, 1.0 / UNIT_SCALE[unit])
     descriptions = [""] * len(names)
     if like is not None:  # the model outputs follow, as the file holds them
@@ -268,7 +285,7 @@ def write_c3d(path: str | os.PathLike, marker_names, markers: np.ndarray, rate: 
         except Exception as e:  # ezc3d's checks of the rest of a file it read (ValueError, RuntimeError, ...)
             if like is None:
                 raise
-            raise ValueError(f"like: ezc3d cannot write the rest of {os.fspath(like)} back ({e})") from None
+            raise LikeFileError(f"like: ezc3d cannot write the rest of {os.fspath(like)} back ({e})") from None
 
 
 def _point_arrays(markers: np.ndarray, residuals: np.ndarray | None, scale: float):
@@ -318,30 +335,23 @@ def _point_labels(P) -> list[str]:
     return _point_strings(P, "LABELS")
 
 
-def _units_of(P) -> str:
-    """POINT:UNITS of an ezc3d parameter group, lower case ('mm' when absent, the C3D default)."""
-    unit = str(P["UNITS"]["value"][0]).strip().lower() if "UNITS" in P and len(P["UNITS"]["value"]) else ""
-    if unit and unit not in UNIT_SCALE:
-        raise ValueError(f"unknown POINT:UNITS {unit!r}; expected one of {sorted(UNIT_SCALE)}")
-    return unit or "mm"
-
-
 def _like(ezc3d, like, T: int, rate: float):
-    """ezc3d's c3d of the file `like`, checked to have T point frames at `rate` Hz."""
+    """ezc3d's c3d of the file `like`, checked to have T point frames at `rate` Hz, and its
+    unit (a key of UNIT_SCALE). Raises LikeFileError."""
     like = os.fspath(like)
     if not os.path.isfile(like):
-        raise ValueError(f"like: {like}: no such file")
+        raise LikeFileError(f"like: {like}: no such file")
     try:
         c = ezc3d.c3d(like)
     except Exception as e:  # ezc3d raises RuntimeError or IndexError on what it cannot parse
-        raise ValueError(f"like: ezc3d cannot read {like} ({e})") from None
+        raise LikeFileError(f"like: ezc3d cannot read {like} ({e})") from None
     P = c["parameters"]["POINT"]
     frames = np.shape(c["data"]["points"])[2]
     like_rate = float(P["RATE"]["value"][0]) if "RATE" in P and len(P["RATE"]["value"]) else 0.0
     if frames != T or not np.isclose(like_rate, rate, rtol=1e-6):
-        raise ValueError(f"like: {like} has {frames} point frames at {like_rate:g} Hz, the markers {T} at {rate:g} Hz")
+        raise LikeFileError(f"like: {like} has {frames} point frames at {like_rate:g} Hz, the markers {T} at "
+                            f"{rate:g} Hz")
     try:
-        _units_of(P)
+        return c, _unit((_point_strings(P, "UNITS") or [""])[0])
     except ValueError as e:
-        raise ValueError(f"like: {like}: {e}") from None
-    return c
+        raise LikeFileError(f"like: {like}: {e}") from None
