@@ -8,6 +8,7 @@ from romo.io.bvh import euler_to_matrix, matrix_to_euler, read_bvh, write_bvh
 from romo.io.c3d import read_c3d, write_c3d
 from romo.io.trc import write_trc
 from reference import random_rotations
+from tests_helpers import assert_same_points_per_frame
 
 BROKEN = {"others__Empty.c3d", "others__badParameterOffset.c3d", "c3d.org__sample18__bad_parameter_section.c3d", "others__mocap36.c3d"}
 
@@ -114,15 +115,6 @@ def test_c3d_write_read_back(tmp_path, rng):
         write_c3d(path, names[:3], markers, 120.0)
 
 
-def _assert_same_points_per_frame(got, want, atol=1e-5):
-    """Two raw clouds (points (P, 3), offsets (T + 1,)) hold the same points in every frame, in any order."""
-    np.testing.assert_array_equal(got[1], want[1])
-    for t in range(len(want[1]) - 1):
-        a, b = want[1][t], want[1][t + 1]
-        rows = [p[a:b][np.lexsort(np.round(p[a:b] / atol).T[::-1])] for p in (got[0], want[0])]
-        np.testing.assert_allclose(rows[0], rows[1], atol=atol)
-
-
 def _capture_with_more(path, rng, T=12):
     """A C3D file as a lab writes one, in metres: labeled markers A and B, an unlabeled
     trajectory *0, a model output (POINT:ANGLES), two analog channels at 4x the point
@@ -180,7 +172,7 @@ def test_c3d_written_like_its_capture_keeps_the_rest_of_it(tmp_path, rng):
     np.testing.assert_allclose(back.markers, markers, atol=1e-6, equal_nan=True)
     np.testing.assert_allclose(back.unlabeled, unlabeled, atol=1e-6, equal_nan=True)
     # every point of the capture is in the file written, labeled or not
-    _assert_same_points_per_frame(back.raw_cloud(), cap.raw_cloud())
+    assert_same_points_per_frame(back.raw_cloud(), cap.raw_cloud())
     old, new = ezc3d.c3d(str(src)), ezc3d.c3d(str(out))
     np.testing.assert_array_equal(new["data"]["analogs"], old["data"]["analogs"])
     assert list(new["parameters"]["ANALOG"]["LABELS"]["value"]) == ["Fx", "Fz"]
@@ -279,7 +271,7 @@ def test_c3d_written_like_a_real_capture_keeps_its_analogs_model_outputs_and_fir
     for m in kept:
         np.testing.assert_allclose(new["data"]["points"][:3, new_labels.index(m)],
                                    old["data"]["points"][:3, old_labels.index(m)], atol=1e-3)
-    _assert_same_points_per_frame(read_c3d(out).raw_cloud(), (points, offsets))
+    assert_same_points_per_frame(read_c3d(out).raw_cloud(), (points, offsets))
 
 
 def test_trc(tmp_path):

@@ -9,7 +9,7 @@ from romo.labeling.hands import HandRig
 from romo.labeling.model import LabelingModel, load_model
 from romo.labeling.pipeline import TOP_K, LabelConfig, label_take, labeling_doubt, own_votes
 from romo.takes import RawTake
-from tests_helpers import still_take, unlabeled_c3d
+from tests_helpers import assert_same_points_per_frame, still_take, unlabeled_c3d
 
 class _Lookup(torch.nn.Module):
     """Finds each input point in a table of known positions (within 0.1 mm) and answers
@@ -561,13 +561,7 @@ def test_romo_label_writes_c3d_trc_or_npz_for_one_file_or_many(tiny_model_file, 
     # label took in the trajectories they came from (this untrained model labels few).
     written = read_c3d(tmp_path / "out_None" / "a.c3d")
     assert written.marker_names == tuple(load_model(tiny_model_file).marker_names)
-    cloud, offsets = written.raw_cloud()
-    np.testing.assert_array_equal(offsets, capture.raw_cloud()[1])
-    source = capture.raw_cloud()[0]
-    for t in range(len(offsets) - 1):
-        frame = [p[offsets[t]:offsets[t + 1]] for p in (cloud, source)]
-        frame = [f[np.lexsort(np.round(f * 1e4).T[::-1])] for f in frame]
-        np.testing.assert_allclose(frame[0], frame[1], atol=1e-5)
+    assert_same_points_per_frame(written.raw_cloud(), capture.raw_cloud())
     assert written.unlabeled.shape[1] > 0
     # --markers-only: the labeled markers alone.
     assert main(["label", str(a), "-o", str(tmp_path / "only.c3d"), "--markers-only"] + model) == 0

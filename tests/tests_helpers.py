@@ -30,3 +30,12 @@ def unlabeled_c3d(path, frames=20, seed=0):
         cloud[t, :counts[t]] = take.points[take.offsets[t]:take.offsets[t + 1]]
     write_c3d(path, [f"*{m}" for m in range(cloud.shape[1])], cloud, take.rate)
     return cloud
+
+
+def assert_same_points_per_frame(got, want, atol=1e-5):
+    """Two raw clouds (points (P, 3), offsets (T + 1,)) hold the same points in every frame, in any order."""
+    np.testing.assert_array_equal(got[1], want[1])
+    for t in range(len(want[1]) - 1):
+        a, b = want[1][t], want[1][t + 1]
+        rows = [p[a:b][np.lexsort(np.round(p[a:b] / atol).T[::-1])] for p in (got[0], want[0])]
+        np.testing.assert_allclose(rows[0], rows[1], atol=atol)

@@ -126,11 +126,8 @@ def _ezc3d_read(path):
     ezc3d = _need("ezc3d")
     c = ezc3d.c3d(path)
     P = c["parameters"]["POINT"]
-    labels = _point_labels(P)
     pts = np.asarray(c["data"]["points"][:3], np.float64).transpose(2, 1, 0)  # (T, M, 3), NaN = invalid
-    units = (_point_strings(P, "UNITS") or [""])[0]
-    rate = float(P["RATE"]["value"][0]) if "RATE" in P and len(P["RATE"]["value"]) else 0.0
-    return labels, pts, units, rate, _model_output_labels(P)
+    return _point_strings(P, "LABELS"), pts, _point_units(P), _point_rate(P), _model_output_labels(P)
 
 
 def _pyc3d_read(path):
@@ -310,7 +307,7 @@ def _model_outputs(c):
     """The points of an ezc3d c3d that are model outputs, as stored: labels, descriptions,
     points (4, K, T), residuals (1, K, T) and camera masks (7, K, T)."""
     P = c["parameters"]["POINT"]
-    labels, descriptions = _point_labels(P), _point_strings(P, "DESCRIPTIONS")
+    labels, descriptions = _point_strings(P, "LABELS"), _point_strings(P, "DESCRIPTIONS")
     model = _model_output_labels(P)
     keep = [i for i, label in enumerate(labels) if label.strip() in model]
     T = np.shape(c["data"]["points"])[2]
@@ -330,9 +327,14 @@ def _point_strings(P, name: str) -> list[str]:
     return out
 
 
-def _point_labels(P) -> list[str]:
-    """POINT:LABELS of an ezc3d parameter group, with LABELS2.. (past 255 points)."""
-    return _point_strings(P, "LABELS")
+def _point_units(P) -> str:
+    """POINT:UNITS of an ezc3d parameter group as written ('' when absent)."""
+    return (_point_strings(P, "UNITS") or [""])[0]
+
+
+def _point_rate(P) -> float:
+    """POINT:RATE of an ezc3d parameter group in Hz (0 when absent)."""
+    return float(P["RATE"]["value"][0]) if "RATE" in P and len(P["RATE"]["value"]) else 0.0
 
 
 def _like(ezc3d, like, T: int, rate: float):
@@ -347,11 +349,11 @@ def _like(ezc3d, like, T: int, rate: float):
         raise LikeFileError(f"like: ezc3d cannot read {like} ({e})") from None
     P = c["parameters"]["POINT"]
     frames = np.shape(c["data"]["points"])[2]
-    like_rate = float(P["RATE"]["value"][0]) if "RATE" in P and len(P["RATE"]["value"]) else 0.0
+    like_rate = _point_rate(P)
     if frames != T or not np.isclose(like_rate, rate, rtol=1e-6):
         raise LikeFileError(f"like: {like} has {frames} point frames at {like_rate:g} Hz, the markers {T} at "
                             f"{rate:g} Hz")
     try:
-        return c, _unit((_point_strings(P, "UNITS") or [""])[0])
+        return c, _unit(_point_units(P))
     except ValueError as e:
         raise LikeFileError(f"like: {like}: {e}") from None
