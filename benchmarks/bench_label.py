@@ -6,10 +6,11 @@ Runs the stages of romo.labeling.pipeline.label_take (label_batches over network
 as label_take does) with the default model (or --model; --untrained:
 freshly initialised networks of the default sizes, when no model is at hand) on a
 synthetic 73-marker take with ghosts, on 2 threads, and prints the time of the
-whole stage as label_take runs it (two network batches side by side, LabelConfig.workers)
-and, in the same run, one batch at a time on both threads (workers=1), with the
-networks' share of that (their Sinkhorn included, timed batch by batch). Target:
->= 2,000 frames/s.
+whole stage as label_take runs it by default (two network batches side by side,
+LabelConfig.workers; two passes with the hand net adapted to the take in between,
+LabelConfig.hand_adaptation), of one pass without the adaptation, and, in the same run,
+of one pass one batch at a time on both threads (workers=1), with the networks' share
+of that (their Sinkhorn included, timed batch by batch). Target: >= 2,000 frames/s.
 
 As a reference measured in the same run (the machines are shared and noisy), the
 same take goes through the shipped SOMA-like single-network model
@@ -73,16 +74,20 @@ def main(argv=None):
                 return
             yield item
 
-    # One batch at a time on 2 torch threads, the networks' share timed batch by batch.
-    serial = dataclasses.replace(cfg, workers=1)
+    # One pass, one batch at a time on 2 torch threads, the networks' share timed batch by batch.
+    one_pass = dataclasses.replace(cfg, hand_adaptation=None)
+    serial = dataclasses.replace(one_pass, workers=1)
     t0 = time.perf_counter()
     label_batches(raw, timed(network_batches(model, raw, serial)), tuple(model.marker_names), serial, model.parts)
     t_serial = time.perf_counter() - t0
     t_net = t_net[0]
-    # As label_take runs by default: 2 batches side by side, single-threaded each.
+    # As label_take runs by default: 2 batches side by side, single-threaded each, two passes.
     t0 = time.perf_counter()
     label_take(raw, model, cfg)
     t_all = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    label_take(raw, model, one_pass)
+    t_one = time.perf_counter() - t0
     reference = load_model(DEFAULT_MODEL.parent / "baseline_soma_like.pt")
     single = LabelConfig(use_tracklets=False)
     label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), reference, single)
@@ -94,6 +99,7 @@ def main(argv=None):
           f"one_batch_at_a_time_s={t_serial:.3f} of_which_network_and_sinkhorn_s={t_net:.3f} "
           f"whole_stage_s={t_all:.3f} frames_per_s={frames / t_all:.0f} "
           f"target=2000 met={'yes' if frames / t_all >= 2000 else 'no'} "
+          f"one_pass_s={t_one:.3f} one_pass_frames_per_s={frames / t_one:.0f} "
           f"reference_soma_like_frames_per_s={frames / t_ref:.0f} ratio_to_reference={t_ref / t_all:.3f}", flush=True)
 
 

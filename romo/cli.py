@@ -119,7 +119,8 @@ def _label_config(args: argparse.Namespace):
     return dataclasses.replace(config, use_tracklets=not args.single_frame, use_features=not args.no_features,
                                batch_frames=args.batch_frames, tracklets=tracklets,
                                rigid=None if args.no_rigid else config.rigid, workers=args.workers,
-                               turn_guard=None if args.no_turn_guard else config.turn_guard)
+                               turn_guard=None if args.no_turn_guard else config.turn_guard,
+                               hand_adaptation=None if args.no_hand_adaptation else config.hand_adaptation)
 
 
 LABEL_FORMATS = ("c3d", "trc", "npz")
@@ -452,6 +453,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="track in world positions, not in frames that follow the body and each hand")
     lab.add_argument("--no-turn-guard", action="store_true",
                      help="keep the body aligner's rotations where they jump (no second opinion from the body net)")
+    lab.add_argument("--no-hand-adaptation", action="store_true",
+                     help="one pass: the hand net as shipped, not adapted to each take (faster; default: a second "
+                          "pass with a copy of the hand net adapted on the first pass's labels)")
     from romo.labeling.pipeline import LabelConfig
 
     lab.add_argument("--batch-frames", type=int, default=LabelConfig.batch_frames,

@@ -632,7 +632,7 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_p
     assert "no such labeling model" in capsys.readouterr().err
     # the ablations' options
     for options in (["--single-frame"], ["--no-features", "--q", "1", "--no-follow", "--batch-frames", "64", "--no-rigid"],
-                    ["--workers", "1", "--no-turn-guard"]):
+                    ["--workers", "1", "--no-turn-guard", "--no-hand-adaptation"]):
         out = tmp_path / "ablation.c3d"
         assert main(["label", str(src), "-o", str(out), "--model", str(tiny_model_file)] + options) == 0
         assert read_c3d(out).n_frames == read_c3d(src).n_frames
@@ -642,6 +642,9 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_p
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d"])).rigid is not None
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d"])).turn_guard is not None
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--no-turn-guard"])).turn_guard is None
+    assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d"])).hand_adaptation is not None
+    assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d",
+                                                    "--no-hand-adaptation"])).hand_adaptation is None
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--workers", "3"])).workers == 3
     for bad, message in ((["--q", "-1"], "q >= 0"), (["--batch-frames", "0"], "batch_frames"),
                          (["--workers", "0"], "LabelConfig.workers")):
@@ -707,7 +710,8 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     model = LabelingModel.untrained(staged=True, hand_aligner=True, sizes={"body": (8, 1), "hand": (8, 1), "segmenter": (8, 1)})
     passes = []
     real = label_eval.network_confidences
-    monkeypatch.setattr(label_eval, "network_confidences", lambda m, raw, cfg: passes.append(cfg) or real(m, raw, cfg))
+    monkeypatch.setattr(label_eval, "network_confidences",
+                        lambda m, raw, cfg, clouds=None: passes.append((cfg, clouds, m)) or real(m, raw, cfg, clouds))
     out = label_eval.evaluate(model, [take, take], default_template().layout.parts, per_take=True)
     assert set(out) == set(label_eval.ABLATIONS)
     # Every row's name fits the table's first column.
@@ -722,12 +726,19 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     lines = label_eval.format_per_take(out, "q=1").splitlines()
     assert len(lines) == 2 and lines[0].startswith("per take, q=1, body F1: ")
     assert len(lines[1].split(": ")[1].split()) == 2
-    # Six network configurations, two takes.
+    # Six network configurations, two takes; each configuration's first pass keeps the
+    # hand clouds and labels without the adaptation, its second runs the adapted hand net
+    # (the row without the adaptation is the full row's first pass).
     seen = [(c.hand_steady_s, c.body_steady_s, c.turn_guard, c.hand_drop_sure_other, c.hand_wrist_weight, c.hand_refit)
-            for c in passes]
+            for c, _, _ in passes]
     h, b, g, w, r = full.hand_steady_s, full.body_steady_s, full.turn_guard, full.hand_wrist_weight, full.hand_refit
-    assert seen == [(h, b, g, True, w, r), (0.0, 0.0, g, True, w, r), (h, b, None, True, w, r), (h, b, g, False, w, r),
-                    (h, b, g, True, 0.0, r), (h, b, g, True, w, None)] * 2
+    configs = [(h, b, g, True, w, r), (0.0, 0.0, g, True, w, r), (h, b, None, True, w, r), (h, b, g, False, w, r),
+               (h, b, g, True, 0.0, r), (h, b, g, True, w, None)]
+    assert seen == [c for c in configs for _ in range(2)] * 2
+    for k, (cfg, clouds, m) in enumerate(passes):
+        first = k % 2 == 0
+        assert (cfg.hand_adaptation is None) == first and (clouds is not None) == first
+        assert (m is model) == first and (m.hand is model.hand) == first
 
 
 def test_label_config_rejects_bad_values():

@@ -8,8 +8,15 @@ the same confidences and features (labels_from_confidences), so those rows diffe
 by those stages alone. The rows without steady rotations, without the turn guard, with
 every routed point in the hand nets, without the wrist routing and without the refitted
 hand frames change network stages, so each costs one more pass (the wrist routing's is
-the full model's again unless the hand net has wrist labels). The SOMA-like baseline (one net over whole, unaligned clouds,
-single frame) is a separate model, evaluated on the same takes.
+the full model's again unless the hand net has wrist labels). With the hand net's adaptation
+to the take (LabelConfig.hand_adaptation, the default), a network configuration's
+confidences are those of the second pass, whose hand net is adapted on the labels of
+the first pass under the labeling stage of the first row with that configuration (the
+full row's, for every row in ABLATIONS): the rows that change the labeling stage alone
+share those confidences, so that they differ from the full row by their stage in the
+final pass alone, and the row without the adaptation is that first pass. The SOMA-like
+baseline (one net over whole, unaligned clouds, single frame) is a separate model,
+evaluated on the same takes.
 """
 from __future__ import annotations
 
@@ -20,6 +27,7 @@ import pathlib
 import numpy as np
 
 from romo.eval.metrics import label_scores
+from romo.labeling.adaptation import HandClouds, adapted_model
 from romo.labeling.pipeline import LabelConfig, labels_from_confidences, network_confidences
 from romo.takes import RawTake
 from romo.train.split import TRAINING_GRASPS
@@ -80,6 +88,7 @@ ABLATIONS = {
     "hand nets see every routed point": dataclasses.replace(_FULL, hand_drop_sure_other=False),
     "hand nets see no unrouted wrist marker": dataclasses.replace(_FULL, hand_wrist_weight=0.0),
     "hand frames not refitted (the hand aligner's)": dataclasses.replace(_FULL, hand_refit=None),
+    "hand net not adapted to the take (one pass)": dataclasses.replace(_FULL, hand_adaptation=None),
 }
 BASELINE = {"SOMA-like: one net, no align/segment, single frame": dataclasses.replace(_FULL, use_tracklets=False)}
 
@@ -117,10 +126,27 @@ def take_labels(model, take, parts: np.ndarray, configs=ABLATIONS) -> dict[str, 
     for name, cfg in configs.items():
         key = cfg.network_stages()
         if key not in runs:
-            runs[key] = network_confidences(model, raw, cfg)
+            runs[key] = _network_run(model, raw, cfg, parts, runs)
         conf, feats = runs[key]
         out[name] = labels_from_confidences(raw, conf, feats, names, cfg, parts).point_labels
     return out
+
+
+def _network_run(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray, runs: dict):
+    """(confidences, features) of a take under cfg's network stages, as label_take's last
+    pass gives them: with cfg.hand_adaptation (and a staged model), the second pass, with
+    the hand net adapted on the labels cfg gives on the first; that first pass is also
+    kept in runs under its own network stages (the row without adaptation)."""
+    adaptation = cfg.hand_adaptation if model.staged else None
+    if adaptation is None:
+        return network_confidences(model, raw, cfg)
+    first = dataclasses.replace(cfg, hand_adaptation=None)
+    clouds = HandClouds(raw.n_frames, adaptation.max_frames)
+    conf, feats = network_confidences(model, raw, first, clouds)
+    runs.setdefault(first.network_stages(), (conf, feats))
+    labels = labels_from_confidences(raw, conf, feats, tuple(model.marker_names), cfg, parts).point_labels
+    adapted = adapted_model(model, clouds, labels, adaptation)
+    return (conf, feats) if adapted is model else network_confidences(adapted, raw, cfg)
 
 
 def format_table(results) -> str:

@@ -8,7 +8,8 @@ hand net works in), hand_refit.py (those frames fitted again to the wrist and ha
 markers a first pass found), turns.py (the guard on the body aligner's turns), rigid.py
 (the take-level check of the labels against rigid marker pairs), continuity.py (the
 check of each label against its own path through the frames around), sides.py (the
-thumb-side test, off by default),
+thumb-side test, off by default), adaptation.py (the hand net adapted to each take on a
+first pass's labels, for the second pass),
 tracklets.py (the tracklet stage and its frame-rate rule) and model.py (the bundle of
 trained networks, its file, and the default model).
 docs/labeling.md describes the whole stage.

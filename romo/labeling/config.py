@@ -7,6 +7,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from romo.labeling.adaptation import HandAdaptation
 from romo.labeling.continuity import ContinuityCheck
 from romo.labeling.hand_refit import HandRefit
 from romo.labeling.rigid import RigidCheck
@@ -95,6 +96,11 @@ class LabelConfig:
         frame and hand the pass it is surer under kept (romo.labeling.hand_refit,
         networks._staged_batch); None: off. The hand net runs once, then once per pass on the
         hands whose fitted frame moved since the pass before.
+    hand_adaptation: after a first pass over the take, a copy of the hand net is adapted
+        to the take on the hand clouds that pass fed it and the labels it ended with, and a
+        second pass labels the take with it (romo.labeling.adaptation; pipeline.label_take);
+        None: one pass. The networks then run twice, and the adaptation's steps take a
+        few seconds per take whatever its length.
     """
 
     batch_frames: int = 256
@@ -121,6 +127,7 @@ class LabelConfig:
     continuity: ContinuityCheck | None = field(default_factory=ContinuityCheck)
     turn_guard: TurnGuard | None = field(default_factory=TurnGuard)
     hand_refit: HandRefit | None = field(default_factory=HandRefit)
+    hand_adaptation: HandAdaptation | None = field(default_factory=HandAdaptation)
 
     def __post_init__(self):
         checks = {
@@ -154,6 +161,8 @@ class LabelConfig:
             raise ValueError(f"LabelConfig.turn_guard: expected a TurnGuard or None, got {self.turn_guard!r}")
         if self.hand_refit is not None and not isinstance(self.hand_refit, HandRefit):
             raise ValueError(f"LabelConfig.hand_refit: expected a HandRefit or None, got {self.hand_refit!r}")
+        if self.hand_adaptation is not None and not isinstance(self.hand_adaptation, HandAdaptation):
+            raise ValueError(f"LabelConfig.hand_adaptation: expected a HandAdaptation or None, got {self.hand_adaptation!r}")
 
     def network_stages(self) -> tuple:
         """The values of every field but those only the labeling stage reads

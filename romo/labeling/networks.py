@@ -344,7 +344,7 @@ def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, ali
 
 
 def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float,
-                  rotations: np.ndarray | None = None):
+                  rotations: np.ndarray | None = None, hand_clouds=None, first_frame: int = 0, first_point: int = 0):
     """RoMo's stages on one padded batch of centred frames: align, segment, body net, hand
     frames, hand net. Returns per valid point (in batch order) the confidences over the
     73 labels + dustbin and the features [body | left hand | right hand]. rate: frames
@@ -433,6 +433,10 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
         hand_slot.append(hs)
         hand_weight.append(hw)
     hands = _HandBatch(hand_in, hand_mask, hand_slot, hand_weight, B)
+    if hand_clouds is not None:
+        ids = np.full(hands.mask.shape, -1, np.int64)
+        ids[hands.mask] = first_point + hands.slots
+        hand_clouds.add(first_frame + np.tile(np.arange(B), 2), hands.points, hands.mask, ids, np.repeat([0, 1], B))
     if hands.mask.any():
         rows, f = _part_confidences(model.hand, hands.points, hands.mask, config.sinkhorn_iters)
         if config.hand_refit is not None and about_centres:
@@ -567,7 +571,7 @@ def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, 
     return _part_confidences(model.whole, _aligned(model, pts, mask, config, rate), mask, config.sinkhorn_iters)
 
 
-def network_batches(model, raw: RawTake, config: LabelConfig):
+def network_batches(model, raw: RawTake, config: LabelConfig, hand_clouds=None):
     """Yields, in order, for each batch of config.batch_frames frames [t0, t1), (t0, t1,
     confidences (V, L + 1) (last column: dustbin), features (V, d)) of its V points;
     every frame is centred on its mean first.
@@ -583,13 +587,14 @@ def network_batches(model, raw: RawTake, config: LabelConfig):
     The root rotations of the whole take come first (body_rotations, batch by batch on the
     same threads): the turn guard compares frames on both sides of the aligner's jumps,
     which may lie in different batches. They take (T, 3, 3) floats; nothing else is held
-    for the take."""
+    for the take but what hand_clouds (an adaptation.HandClouds, or None) keeps of the
+    hand net's clouds (a staged model's; bounded by its max_frames)."""
     workers = _user_torch_threads() if config.workers is None else config.workers
     starts = range(0, raw.n_frames, config.batch_frames)
     if workers <= 1 or len(starts) <= 1:
         rotations = body_rotations(model, raw, config)
         for t0 in starts:
-            yield _network_batch(model, raw, config, t0, rotations)
+            yield _network_batch(model, raw, config, t0, rotations, hand_clouds)
         return
     pool = concurrent.futures.ThreadPoolExecutor(workers, initializer=kernels.set_num_threads, initargs=(1,))
     pending = collections.deque()
@@ -597,7 +602,7 @@ def network_batches(model, raw: RawTake, config: LabelConfig):
         with _single_threaded_torch():
             rotations = body_rotations(model, raw, config, pool.map)
             for t0 in starts:
-                pending.append(pool.submit(_network_batch, model, raw, config, t0, rotations))
+                pending.append(pool.submit(_network_batch, model, raw, config, t0, rotations, hand_clouds))
                 if len(pending) > workers:
                     yield pending.popleft().result()
             while pending:
@@ -643,27 +648,31 @@ def _single_threaded_torch():
                 torch.set_num_threads(_torch_threads_before)
 
 
-def _network_batch(model, raw: RawTake, config: LabelConfig, t0: int, rotations: np.ndarray | None = None):
+def _network_batch(model, raw: RawTake, config: LabelConfig, t0: int, rotations: np.ndarray | None = None,
+                   hand_clouds=None):
     """(t0, t1, confidences, features) of the batch of frames from t0 (network_batches);
-    rotations: (T, 3, 3) the take's root rotations (body_rotations) or None."""
+    rotations: (T, 3, 3) the take's root rotations (body_rotations) or None; hand_clouds:
+    as in _staged_batch."""
     t1 = min(raw.n_frames, t0 + config.batch_frames)
     if raw.offsets[t1] == raw.offsets[t0]:
         return t0, t1, np.zeros((0, len(model.marker_names) + 1), np.float32), None
     pts, mask = _frames_of(raw, np.arange(t0, t1))
     if model.staged:
-        c, f = _staged_batch(model, pts, mask, config, raw.rate, None if rotations is None else rotations[t0:t1])
+        c, f = _staged_batch(model, pts, mask, config, raw.rate, None if rotations is None else rotations[t0:t1],
+                             hand_clouds, t0, int(raw.offsets[t0]))
     else:
         c, f = _whole_batch(model, pts, mask, config, raw.rate)
     return t0, t1, c, f
 
 
-def network_confidences(model, raw: RawTake, config: LabelConfig) -> tuple[np.ndarray, np.ndarray]:
+def network_confidences(model, raw: RawTake, config: LabelConfig, hand_clouds=None) -> tuple[np.ndarray, np.ndarray]:
     """Per-point confidences (P, L + 1) (last column: dustbin) and features (P, d) of a whole
-    take (for evaluation: label_take itself never holds them for more than a batch)."""
+    take (for evaluation: label_take itself never holds them for more than a batch);
+    hand_clouds: as in network_batches."""
     P = len(raw.points)
     conf = np.zeros((P, len(model.marker_names) + 1), np.float32)
     feats = None
-    with contextlib.closing(network_batches(model, raw, config)) as batches:
+    with contextlib.closing(network_batches(model, raw, config, hand_clouds)) as batches:
         for t0, t1, c, f in batches:
             a, b = raw.offsets[t0], raw.offsets[t1]
             conf[a:b] = c

@@ -21,7 +21,10 @@
    pooled labels with per-frame conflicts resolved (C++) at the end of the take;
 7. the rigid check (rigid.py): labels that break the take's rigid marker distances are
    exchanged or dropped, and free points that fit a missing label take it; labeled markers out
-   (label_batches: bounded memory on long takes).
+   (label_batches: bounded memory on long takes);
+8. with config.hand_adaptation, a copy of the hand net adapted to the take on the hand
+   clouds of steps 1-7 and the labels they gave (adaptation.py), and steps 1-7 again
+   with it.
 
 A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
 Steps 1-4 are the network stage (networks.py: network_batches), 5-7 the labeling stage
@@ -36,6 +39,7 @@ from dataclasses import replace
 import numpy as np
 
 from romo import kernels
+from romo.labeling.adaptation import HandClouds, adapted_model
 from romo.labeling.config import LABEL_STAGE_FIELDS, LabelConfig
 from romo.labeling.continuity import mend_glitches
 from romo.labeling.networks import body_rotations, network_batches, network_confidences
@@ -97,14 +101,26 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
     MAX_FRAME_EXTENT are refused, check_metres) with a LabelingModel (None: the
     default model shipped with romo); see the module docstring for the stages. Memory
     stays bounded on long takes: the networks' confidences and features live for one
-    batch of config.batch_frames frames (label_batches)."""
+    batch of config.batch_frames frames (label_batches), and with config.hand_adaptation
+    the first pass keeps the hand clouds of at most its max_frames frames."""
     check_metres(raw)
     if model is None:
         from romo.labeling.model import load_model
 
         model = load_model()
+    adaptation = config.hand_adaptation if model.staged else None
+    clouds = None if adaptation is None else HandClouds(raw.n_frames, adaptation.max_frames)
+    labeled = _one_pass(raw, model, config, clouds)
+    if adaptation is None:
+        return labeled
+    adapted = adapted_model(model, clouds, labeled.point_labels, adaptation)
+    return labeled if adapted is model else _one_pass(raw, adapted, config)  # nothing adapted: the same labels
+
+
+def _one_pass(raw: RawTake, model, config: LabelConfig, hand_clouds: HandClouds | None = None) -> LabeledTake:
+    """Steps 1-7 of the module docstring (hand_clouds: kept as network_batches says)."""
     # Closed on any exit, so that an error in the labeling stage cannot leave torch single-threaded.
-    with contextlib.closing(network_batches(model, raw, config)) as batches:
+    with contextlib.closing(network_batches(model, raw, config, hand_clouds)) as batches:
         return label_batches(raw, batches, tuple(model.marker_names), config, model.parts)
 
 

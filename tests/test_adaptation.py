@@ -1,0 +1,206 @@
+"""The hand net adapted to a take (romo.labeling.adaptation) and the second pass it feeds."""
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from romo.labeling.adaptation import HandAdaptation, HandClouds, adapted_hand_net, adapted_model, hand_targets
+from romo.labeling.model import LabelingModel
+from romo.labeling.networks import network_confidences
+from romo.labeling.pipeline import LabelConfig, label_take
+from romo.nets.labeler import LabelerNet, assignment_loss
+from romo.takes import RawTake
+from tests_helpers import still_take
+
+N_BODY, N_FINGER = 53, 10
+WRIST = ((15, 16, 17, 18), (25, 26, 27, 28))  # the default layout's L/R IWR, OWR, IHAND, OHAND
+
+
+def _hand_targets_naive(labels, point_ids, side, first, n_finger, wrist):
+    out = np.full(point_ids.shape, -1, np.int64)
+    for c in range(point_ids.shape[0]):
+        for i in range(point_ids.shape[1]):
+            if point_ids[c, i] < 0:
+                continue
+            label = labels[point_ids[c, i]]
+            if first[side[c]] <= label < first[side[c]] + n_finger:
+                out[c, i] = label - first[side[c]]
+            elif wrist is not None and label in wrist[side[c]]:
+                out[c, i] = n_finger + list(wrist[side[c]]).index(label)
+    return out
+
+
+@pytest.mark.parametrize("wrist", [WRIST, None])
+def test_hand_targets_match_a_plain_loop(rng, wrist):
+    labels = rng.integers(-1, N_BODY + 2 * N_FINGER, 500)
+    ids = rng.integers(0, 500, (40, 18))
+    ids[rng.random(ids.shape) < 0.2] = -1
+    side = rng.integers(0, 2, 40)
+    first = (N_BODY, N_BODY + N_FINGER)
+    got = hand_targets(labels, ids, side, first, N_FINGER, wrist)
+    np.testing.assert_array_equal(got, _hand_targets_naive(labels, ids, side, first, N_FINGER, wrist))
+    # Each kind of target turns up, so the comparison covers them all.
+    assert (got == -1).any() and (got[got >= 0] < N_FINGER).any()
+    assert (wrist is None) == (got < N_FINGER).all()
+
+
+def _batch(frames, n, rng, empty=()):
+    C = 2 * len(frames)
+    mask = np.arange(n)[None] < rng.integers(1, n + 1, C)[:, None]
+    mask[list(empty)] = False
+    ids = np.where(mask, rng.integers(0, 1000, (C, n)), -1)
+    return (np.tile(frames, 2), rng.normal(size=(C, n, 3)).astype(np.float32), mask, ids,
+            np.repeat([0, 1], len(frames)))
+
+
+def test_hand_clouds_keep_every_stride_th_frame_in_frame_order(rng):
+    clouds = HandClouds(n_frames=10, max_frames=4)  # stride 3: frames 0, 3, 6, 9
+    assert clouds.stride == 3
+    late, early = _batch(np.arange(5, 10), 4, rng), _batch(np.arange(0, 5), 6, rng, empty=[5])  # frame 0's right hand
+    clouds.add(*late)
+    clouds.add(*early)  # batches may come in any order (threads)
+    points, mask, ids, side = clouds.arrays()
+    assert points.shape == (7, 6, 3) and len(clouds) == 7
+    want = [(0, 0), (3, 0), (3, 1), (6, 0), (6, 1), (9, 0), (9, 1)]  # (frame, side); frame 0's right hand had no point
+    sources = {(f, s): (b, c) for b in (early, late) for c, (f, s) in enumerate(zip(b[0], b[4]))}
+    for k, key in enumerate(want):
+        b, c = sources[key]
+        n = b[2].shape[1]
+        assert side[k] == key[1]
+        np.testing.assert_array_equal(mask[k, :n], b[2][c])
+        np.testing.assert_array_equal(points[k, :n], b[1][c])
+        np.testing.assert_array_equal(ids[k, :n], b[3][c])
+        assert not mask[k, n:].any() and (ids[k, n:] == -1).all()
+
+
+def test_hand_clouds_stay_bounded_on_a_long_take(rng):
+    clouds = HandClouds(n_frames=20000, max_frames=300)
+    for t0 in range(0, 20000, 256):
+        frames = np.arange(t0, min(20000, t0 + 256))
+        clouds.add(*_batch(frames, 3, rng))
+    assert len(clouds) <= 2 * 300
+    assert len(clouds) >= 2 * 290
+    assert HandClouds(n_frames=5, max_frames=300).stride == 1
+
+
+def _net_and_clouds(rng, C=48, n=12):
+    torch.manual_seed(3)
+    net = LabelerNet(N_FINGER, width=16, depth=1, k=4, iters=10).eval()
+    mask = np.arange(n)[None] < rng.integers(4, n + 1, C)[:, None]
+    points = np.where(mask[..., None], rng.normal(scale=0.03, size=(C, n, 3)), 0).astype(np.float32)
+    targets = np.where(mask, rng.integers(-1, N_FINGER, (C, n)), -1)
+    return net, points, mask, targets
+
+
+def _loss(net, points, mask, targets):
+    with torch.no_grad():
+        _, log_p = net(torch.from_numpy(points), torch.from_numpy(mask))
+        return float(assignment_loss(log_p, torch.from_numpy(targets), torch.from_numpy(mask)))
+
+
+def test_the_adapted_hand_net_fits_its_targets_and_leaves_the_net_alone(rng):
+    net, points, mask, targets = _net_and_clouds(rng)
+    before = {k: v.clone() for k, v in net.state_dict().items()}
+    adaptation = HandAdaptation(steps=60, lr=3e-3, batch=16)
+    adapted = adapted_hand_net(net, points, mask, targets, adaptation)
+    assert not adapted.training and adapted is not net
+    for k, v in net.state_dict().items():
+        torch.testing.assert_close(v, before[k], rtol=0, atol=0)
+    assert _loss(adapted, points, mask, targets) < 0.8 * _loss(net, points, mask, targets)
+    # The same seed gives the same weights; another seed other ones.
+    again = adapted_hand_net(net, points, mask, targets, adaptation)
+    other = adapted_hand_net(net, points, mask, targets, dataclasses.replace(adaptation, seed=1))
+    for k, v in adapted.state_dict().items():
+        torch.testing.assert_close(again.state_dict()[k], v, rtol=0, atol=0)
+    assert any(not torch.equal(other.state_dict()[k], v) for k, v in adapted.state_dict().items())
+    # No step: the net's own weights.
+    still = adapted_hand_net(net, points, mask, targets, dataclasses.replace(adaptation, steps=0))
+    for k, v in net.state_dict().items():
+        torch.testing.assert_close(still.state_dict()[k], v, rtol=0, atol=0)
+
+
+def test_adaptation_settings_are_checked():
+    for bad in ({"steps": -1}, {"steps": 2.5}, {"steps": True}, {"lr": 0.0}, {"lr": float("nan")}, {"batch": 0},
+                {"max_frames": 0}, {"null_weight": 0.0}, {"null_weight": 1.5}, {"seed": -1}):
+        with pytest.raises(ValueError, match=f"HandAdaptation.{next(iter(bad))}: expected"):
+            HandAdaptation(**bad)
+    with pytest.raises(ValueError, match="LabelConfig.hand_adaptation: expected a HandAdaptation or None"):
+        LabelConfig(hand_adaptation={"steps": 10})
+
+
+def _tiny(frames=24):
+    take = still_take(frames=frames)
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True,
+                                    hand_wrist_labels=True)
+    return take, RawTake(take.points, take.offsets, take.rate), model
+
+
+def test_the_first_pass_keeps_the_clouds_the_hand_net_saw():
+    # Each kept cloud holds the take's points it names, moved rigidly (and mirrored for
+    # the left hand) into its hand frame: the same distances between them.
+    take, raw, model = _tiny(frames=30)
+    clouds = HandClouds(raw.n_frames, max_frames=10)  # every third frame
+    network_confidences(model, raw, LabelConfig(batch_frames=7, hand_adaptation=None), clouds)
+    points, mask, ids, side = clouds.arrays()
+    assert 0 < len(points) <= 2 * 10
+    for c in range(len(points)):
+        own = ids[c][mask[c]]
+        assert len(np.unique(own)) == len(own) and (ids[c][~mask[c]] == -1).all()
+        cloud, there = points[c][mask[c]], raw.points[own]
+        np.testing.assert_allclose(np.linalg.norm(cloud[:, None] - cloud[None], axis=-1),
+                                   np.linalg.norm(there[:, None] - there[None], axis=-1), rtol=0, atol=2e-6)
+    assert set(side) == {0, 1}
+
+
+def test_no_step_labels_as_one_pass_and_the_model_is_left_alone():
+    _, raw, model = _tiny()
+    one = label_take(raw, model, LabelConfig(batch_frames=8, hand_adaptation=None))
+    none = label_take(raw, model, LabelConfig(batch_frames=8, hand_adaptation=HandAdaptation(steps=0)))
+    np.testing.assert_array_equal(none.point_labels, one.point_labels)
+    np.testing.assert_array_equal(none.point_confidence, one.point_confidence)
+    before = {k: v.clone() for k, v in model.hand.state_dict().items()}
+    adapted = label_take(raw, model, LabelConfig(batch_frames=8, workers=1))
+    for k, v in model.hand.state_dict().items():
+        torch.testing.assert_close(v, before[k], rtol=0, atol=0)
+    # The threads the batches run on do not change the labels.
+    side_by_side = label_take(raw, model, LabelConfig(batch_frames=8, workers=2))
+    np.testing.assert_array_equal(side_by_side.point_labels, adapted.point_labels)
+    np.testing.assert_allclose(side_by_side.point_confidence, adapted.point_confidence, rtol=0, atol=1e-5)
+
+
+def test_the_second_pass_labels_with_the_adapted_net(monkeypatch):
+    # label_take adapts on the first pass's labels and clouds and labels again with the copy.
+    from romo.labeling import pipeline
+
+    _, raw, model = _tiny()
+    seen = []
+    real = pipeline.adapted_model
+
+    def spy(m, clouds, labels, adaptation):
+        out = real(m, clouds, labels, adaptation)
+        seen.append((len(clouds), labels.copy(), out))
+        return out
+
+    monkeypatch.setattr(pipeline, "adapted_model", spy)
+    config = LabelConfig(batch_frames=8, hand_adaptation=HandAdaptation(steps=20, lr=1e-2, max_frames=12))
+    out = label_take(raw, model, config)
+    (kept, first_labels, adapted), = seen
+    assert 0 < kept <= 2 * 12
+    one_pass = dataclasses.replace(config, hand_adaptation=None)
+    np.testing.assert_array_equal(first_labels, label_take(raw, model, one_pass).point_labels)
+    assert adapted.hand is not model.hand
+    assert any(not torch.equal(v, model.hand.state_dict()[k]) for k, v in adapted.hand.state_dict().items())
+    np.testing.assert_array_equal(out.point_labels, label_take(raw, adapted, one_pass).point_labels)
+
+
+def test_a_hand_net_without_weights_or_a_take_without_hands_is_not_adapted():
+    _, _, model = _tiny()
+    assert adapted_model(model, HandClouds(10, 10), np.zeros(0, np.int64), HandAdaptation()) is model
+    frozen = dataclasses.replace(model, hand=model.hand.requires_grad_(False))
+    clouds = HandClouds(1, 1)
+    clouds.add(np.array([0, 0]), np.zeros((2, 2, 3), np.float32), np.ones((2, 2), bool), np.zeros((2, 2), np.int64),
+               np.array([0, 1]))
+    assert adapted_model(frozen, clouds, np.zeros(1, np.int64), HandAdaptation()) is frozen
+    whole = LabelingModel.untrained(staged=False, sizes={"whole": (8, 1), "aligner": (8, 1)})
+    assert adapted_model(whole, clouds, np.zeros(1, np.int64), HandAdaptation()) is whole
