@@ -32,8 +32,8 @@ class HandAdaptation:
     are kept from the first pass (every k-th frame, k = ceil(frames / max_frames)), which
     bounds memory and the steps' reach on long takes; null_weight: the weight of the
     dustbin's entries in the loss (LabelerTrainConfig.null_weight, as the hand net was
-    trained); seed: the draw of each step's clouds (the labels do not depend on the
-    threads).
+    trained); seed: the draw of each step's clouds (the labels do not depend on
+    LabelConfig.workers).
 
     The settings were chosen on training-split takes (seeds 777,000 + i, 600 frames;
     docs/labeling.md, stage 9): as shipped, 100 steps at 1e-4 raise hand F1 on 12 grab
