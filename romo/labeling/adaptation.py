@@ -78,12 +78,12 @@ class HandClouds:
 
     def add(self, frames: np.ndarray, points: np.ndarray, mask: np.ndarray, point_ids: np.ndarray,
             side: np.ndarray) -> None:
-        """One batch's clouds: their frames (C,) in the take, points (C, n, 3) in the hand
-        frames the net saw them in, mask (C, n), point_ids (C, n) each point's index in the
+        """One batch's clouds: their frames (C,) in the take, points (C, n, 3) metres in the
+        hand frames the net saw them in, mask (C, n), point_ids (C, n) each point's index in the
         take (-1 for padding) and side (C,) 0 left, 1 right."""
         keep = (frames % self.stride == 0) & mask.any(1)
         if keep.any():
-            part = (frames[keep], points[keep].copy(), mask[keep].copy(), point_ids[keep].copy(), side[keep])
+            part = (frames[keep], points[keep], mask[keep], point_ids[keep], side[keep])  # boolean indexing copies
             with self._lock:
                 self._parts.append(part)
 
