@@ -36,14 +36,15 @@ class HandAdaptation:
     LabelConfig.workers).
 
     The settings were chosen on training-split takes (seeds 777,000 + i, 600 frames;
-    docs/labeling.md, stage 9): as shipped, 100 steps at 1e-4 raise hand F1 on 12 grab
-    takes from 94.96 to 95.52 with the shipped model, and from 84.76 to 86.18 on 12
-    grab takes of grasps that a hand net trained on four of the six training grasps
-    never saw."""
+    docs/labeling.md, stage 9): as shipped, 100 steps at 1e-4 on 32 clouds raise hand F1
+    on 12 grab takes from 94.96 to 95.81 with the shipped model, and from 84.76 to 86.37
+    on 12 grab takes of grasps that a hand net trained on four of the six training
+    grasps never saw; 64 clouds per step gave 95.52 and 86.18 at 1.7 times the steps'
+    cost."""
 
     steps: int = 100
     lr: float = 1e-4
-    batch: int = 64
+    batch: int = 32
     max_frames: int = 4096
     null_weight: float = 0.1
     seed: int = 0
