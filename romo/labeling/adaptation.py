@@ -39,8 +39,9 @@ class HandAdaptation:
     docs/labeling.md, stage 9): as shipped, 100 steps at 1e-4 on 32 clouds raise hand F1
     on 12 grab takes from 94.96 to 95.81 with the shipped model, and from 84.76 to 86.37
     on 12 grab takes of grasps that a hand net trained on four of the six training
-    grasps never saw; 64 clouds per step gave 95.52 and 86.18 at 1.7 times the steps'
-    cost."""
+    grasps never saw; 64 clouds per step gave 95.52 and 86.18 at about 1.7 times the
+    steps' cost. Another seed moves a hard take's hand F1 by up to 3-4 points (the
+    model card's held-out table)."""
 
     steps: int = 100
     lr: float = 1e-4
