@@ -229,7 +229,8 @@ def _eval_label(args: argparse.Namespace) -> int:
     import pathlib
 
     from romo.data import shared_data_dir
-    from romo.eval.label_eval import ABLATIONS, BASELINE, evaluate, format_per_take, format_table, held_out_takes
+    from romo.eval.label_eval import (ABLATIONS, BASELINE, adaptation_seed_scores, evaluate, format_per_take,
+                                      format_seed_scores, format_table, held_out_takes)
     from romo.labeling.model import load_model
 
     data = pathlib.Path(args.data) if args.data else shared_data_dir()
@@ -248,6 +249,9 @@ def _eval_label(args: argparse.Namespace) -> int:
             results.update(evaluate(baseline, takes, template.layout.parts, BASELINE))
         print(format_table(results))
         print(format_per_take(results, next(iter(ABLATIONS))), flush=True)
+        if args.adaptation_seeds:
+            seeds = adaptation_seed_scores(model, takes, template.layout.parts, args.adaptation_seeds)
+            print(format_seed_scores(seeds), flush=True)
     return 0
 
 
@@ -412,6 +416,9 @@ def build_parser() -> argparse.ArgumentParser:
     evl.add_argument("--procedural-fingers", type=float, default=0.0,
                      help="probability that a hand moves procedurally (open, fist, point, pinch) instead of by a "
                           "held-out ManipNet grasp: labeling of finger motions beyond grasps")
+    evl.add_argument("--adaptation-seeds", type=int, nargs="+", metavar="SEED",
+                     help="also the full row with the hand net's adaptation drawn by each seed, and their mean "
+                          "(the draws move hard takes' hand F1 by a few points; 0 is the table's)")
     evl.set_defaults(func=_eval_label)
 
     evs = ev_sub.add_parser("select", help="body / hand F1 on the training-split sets releases are chosen on "

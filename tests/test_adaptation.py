@@ -204,3 +204,43 @@ def test_a_hand_net_without_weights_or_a_take_without_hands_is_not_adapted():
     assert adapted_model(frozen, clouds, np.zeros(1, np.int64), HandAdaptation()) is frozen
     whole = LabelingModel.untrained(staged=False, sizes={"whole": (8, 1), "aligner": (8, 1)})
     assert adapted_model(whole, clouds, np.zeros(1, np.int64), HandAdaptation()) is whole
+
+
+def test_the_seed_scores_are_the_full_rows_under_each_draw():
+    # adaptation_seed_scores under the config's own seed is evaluate's row for that config;
+    # each other seed is that row with the steps' clouds drawn by it.
+    from romo.bodies import default_template
+    from romo.eval import label_eval
+
+    take, _, model = _tiny()
+    parts = default_template().layout.parts
+    config = LabelConfig(batch_frames=8, hand_adaptation=HandAdaptation(steps=20, lr=1e-2, batch=4, seed=3))
+    out = label_eval.adaptation_seed_scores(model, [take, take], parts, [3, 5], config)
+    assert list(out) == [3, 5]
+    for seed in (3, 5):
+        row = label_eval.evaluate(model, [take, take], parts,
+                                  {"row": dataclasses.replace(config, hand_adaptation=dataclasses.replace(
+                                      config.hand_adaptation, seed=seed))})["row"]
+        for part in ("body", "hands", "all"):
+            assert out[seed][part] == row[part]
+    lines = label_eval.format_seed_scores(out).splitlines()
+    assert lines[0].startswith("full row over adaptation seeds 3 5, body F1: ") and "(mean " in lines[0]
+    assert lines[1].startswith("full row over adaptation seeds 3 5, hand F1: ")
+    assert len(lines[1].split(": ")[1].split()) == 4  # two seeds, "(mean", its value
+
+
+def test_the_seed_scores_refuse_what_they_cannot_draw():
+    from romo.bodies import default_template
+    from romo.eval import label_eval
+
+    take, _, model = _tiny()
+    parts = default_template().layout.parts
+    with pytest.raises(ValueError, match="at least one seed"):
+        label_eval.adaptation_seed_scores(model, [take], parts, [])
+    with pytest.raises(ValueError, match="hand_adaptation"):
+        label_eval.adaptation_seed_scores(model, [take], parts, [0], LabelConfig(hand_adaptation=None))
+    whole = LabelingModel.untrained(staged=False, sizes={"whole": (8, 1), "aligner": (8, 1)})
+    with pytest.raises(ValueError, match="staged"):
+        label_eval.adaptation_seed_scores(whole, [take], parts, [0])
+    with pytest.raises(ValueError, match="HandAdaptation.seed"):
+        label_eval.adaptation_seed_scores(model, [take], parts, [-1])

@@ -668,8 +668,10 @@ def test_romo_eval_label_prints_the_tables(shared_data, tiny_model_file, tmp_pat
     assert "per take, full (tracklets, features, q=0), body F1: " in out
     assert "per take, full (tracklets, features, q=0), hand F1: " in out
     assert main(["eval", "label", "--model", str(tiny_model_file), "--data", str(shared_data), "--profiles", "grab",
-                 "--takes", "1", "--frames", "40", "--procedural-fingers", "1"]) == 0
-    assert "procedural fingers with probability 1" in capsys.readouterr().out
+                 "--takes", "1", "--frames", "40", "--procedural-fingers", "1", "--adaptation-seeds", "0", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "procedural fingers with probability 1" in out
+    assert "full row over adaptation seeds 0 1, body F1: " in out and "full row over adaptation seeds 0 1, hand F1: " in out
     assert main(["eval", "label", "--model", str(tiny_model_file), "--data", str(shared_data), "--takes", "1",
                  "--procedural-fingers", "2"]) == 1
     assert "procedural_fingers expected a probability" in capsys.readouterr().err

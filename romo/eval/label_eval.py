@@ -110,11 +110,57 @@ def evaluate(model, takes, parts: np.ndarray, configs=ABLATIONS, per_take: bool 
     out = {}
     for name in configs:
         p = np.concatenate(pred[name])
-        out[name] = {"body": label_scores(p, t, body), "hands": label_scores(p, t, hands), "all": label_scores(p, t)}
+        out[name] = _part_scores(p, t, body, hands)
         if per_take:
             out[name]["takes"] = [{"body": label_scores(pi, ti, body), "hands": label_scores(pi, ti, hands)}
                                   for pi, ti in zip(pred[name], true)]
     return out
+
+
+def _part_scores(pred: np.ndarray, true: np.ndarray, body: np.ndarray, hands: np.ndarray) -> dict:
+    return {"body": label_scores(pred, true, body), "hands": label_scores(pred, true, hands),
+            "all": label_scores(pred, true)}
+
+
+def adaptation_seed_scores(model, takes, parts: np.ndarray, seeds, config: LabelConfig = _FULL) -> dict[int, dict]:
+    """{seed: {'body'|'hands'|'all': label_scores}} of config's labels over the points of all
+    takes (SynthTake with true labels), the hand net adapted to each take with its steps'
+    clouds drawn by that seed (HandAdaptation.seed; config's own seed gives evaluate's
+    figures for config). The draws alone move a hard take's hand F1 by a few points (the
+    model card), so a margin smaller than their spread says little. Each take's first
+    pass runs once; each seed costs the adaptation and a second pass. parts: (N,) part id
+    of each label (0 body, 1/2 hands)."""
+    seeds = list(seeds)
+    adaptation = config.hand_adaptation if model.staged else None
+    if adaptation is None or not seeds:
+        raise ValueError("adaptation seeds: expected a staged model, a config with hand_adaptation and at least "
+                         f"one seed, got staged={model.staged}, hand_adaptation={config.hand_adaptation}, seeds={seeds}")
+    draws = {s: dataclasses.replace(adaptation, seed=s) for s in seeds}  # HandAdaptation checks each seed
+    names, first = tuple(model.marker_names), dataclasses.replace(config, hand_adaptation=None)
+    pred = {s: [] for s in draws}
+    for take in takes:
+        raw = RawTake(take.points, take.offsets, take.rate)
+        clouds = HandClouds(raw.n_frames, adaptation.max_frames)
+        conf, feats = network_confidences(model, raw, first, clouds)
+        labels = labels_from_confidences(raw, conf, feats, names, config, parts).point_labels
+        for s, draw in draws.items():
+            adapted = adapted_model(model, clouds, labels, draw)
+            c, f = (conf, feats) if adapted is model else network_confidences(adapted, raw, config)
+            pred[s].append(labels_from_confidences(raw, c, f, names, config, parts).point_labels)
+    t = np.concatenate([take.labels for take in takes])
+    body, hands = np.nonzero(parts == 0)[0], np.nonzero(parts > 0)[0]
+    return {s: _part_scores(np.concatenate(pred[s]), t, body, hands) for s in draws}
+
+
+def format_seed_scores(results: dict[int, dict]) -> str:
+    """One line per part: F1 (x100) under each adaptation seed (adaptation_seed_scores) and their mean."""
+    seeds = " ".join(str(s) for s in results)
+    lines = []
+    for part, key in (("body", "body"), ("hand", "hands")):
+        f1 = [100 * r[key]["f1"] for r in results.values()]
+        lines.append(f"full row over adaptation seeds {seeds}, {part} F1: " + " ".join(f"{v:.2f}" for v in f1)
+                     + f" (mean {np.mean(f1):.2f})")
+    return "\n".join(lines)
 
 
 def take_labels(model, take, parts: np.ndarray, configs=ABLATIONS) -> dict[str, np.ndarray]:
