@@ -136,16 +136,13 @@ def adaptation_seed_scores(model, takes, parts: np.ndarray, seeds, config: Label
         raise ValueError("adaptation seeds: expected a staged model, a config with hand_adaptation and at least "
                          f"one seed, got staged={model.staged}, hand_adaptation={config.hand_adaptation}, seeds={seeds}")
     draws = {s: dataclasses.replace(adaptation, seed=s) for s in seeds}  # HandAdaptation checks each seed
-    names, first = tuple(model.marker_names), dataclasses.replace(config, hand_adaptation=None)
+    names = tuple(model.marker_names)
     pred = {s: [] for s in draws}
     for take in takes:
         raw = RawTake(take.points, take.offsets, take.rate)
-        clouds = HandClouds(raw.n_frames, adaptation.max_frames)
-        conf, feats = network_confidences(model, raw, first, clouds)
-        labels = labels_from_confidences(raw, conf, feats, names, config, parts).point_labels
+        first = _first_pass(model, raw, config, parts)
         for s, draw in draws.items():
-            adapted = adapted_model(model, clouds, labels, draw)
-            c, f = (conf, feats) if adapted is model else network_confidences(adapted, raw, config)
+            c, f = _second_pass(model, raw, config, first, draw)
             pred[s].append(labels_from_confidences(raw, c, f, names, config, parts).point_labels)
     t = np.concatenate([take.labels for take in takes])
     body, hands = np.nonzero(parts == 0)[0], np.nonzero(parts > 0)[0]
@@ -186,11 +183,24 @@ def _network_run(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray, runs:
     adaptation = cfg.hand_adaptation if model.staged else None
     if adaptation is None:
         return network_confidences(model, raw, cfg)
-    first = dataclasses.replace(cfg, hand_adaptation=None)
-    clouds = HandClouds(raw.n_frames, adaptation.max_frames)
-    conf, feats = network_confidences(model, raw, first, clouds)
-    runs.setdefault(first.network_stages(), (conf, feats))
+    first = _first_pass(model, raw, cfg, parts)
+    runs.setdefault(dataclasses.replace(cfg, hand_adaptation=None).network_stages(), first[:2])
+    return _second_pass(model, raw, cfg, first, adaptation)
+
+
+def _first_pass(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray):
+    """(confidences, features, hand clouds, point labels under cfg) of the pass without the
+    adaptation, as label_take's first pass gives them (cfg.hand_adaptation set)."""
+    clouds = HandClouds(raw.n_frames, cfg.hand_adaptation.max_frames)
+    conf, feats = network_confidences(model, raw, dataclasses.replace(cfg, hand_adaptation=None), clouds)
     labels = labels_from_confidences(raw, conf, feats, tuple(model.marker_names), cfg, parts).point_labels
+    return conf, feats, clouds, labels
+
+
+def _second_pass(model, raw: RawTake, cfg: LabelConfig, first, adaptation):
+    """(confidences, features) of the pass with the hand net adapted (adaptation) on a
+    _first_pass's clouds and labels; the first pass's own when nothing was adapted."""
+    conf, feats, clouds, labels = first
     adapted = adapted_model(model, clouds, labels, adaptation)
     return (conf, feats) if adapted is model else network_confidences(adapted, raw, cfg)
 
