@@ -14,7 +14,9 @@ confidences are those of the second pass, whose hand net is adapted on the label
 the first pass under the labeling stage of the first row with that configuration (the
 full row's, for every row in ABLATIONS): the rows that change the labeling stage alone
 share those confidences, so that they differ from the full row by their stage in the
-final pass alone, and the row without the adaptation is that first pass. The SOMA-like
+final pass alone, and the row without the adaptation is that first pass. The
+adaptation's steps draw their clouds at random, and adaptation_seed_scores gives the full
+row under several draws (`romo eval label --adaptation-seeds`). The SOMA-like
 baseline (one net over whole, unaligned clouds, single frame) is a separate model,
 evaluated on the same takes.
 """
