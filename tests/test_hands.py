@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from romo.bodies import default_template
-from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, steady_rotations, to_hand_frame
+from romo.labeling.hands import MIRROR, HandRig, fill_missing_frames, fit_hand_frames, steady_rotations, to_hand_frame, widened
 from romo.synth.rotations import axis_angle_to_matrix
 
 
@@ -130,3 +130,17 @@ def test_steady_rotations_do_not_reach_past_the_window_in_time(rng):
     valid = np.zeros(21, bool)
     valid[[0, 20]] = True
     np.testing.assert_array_equal(steady_rotations(R, valid, 5, 40.0), R)
+
+
+def test_widened_pads_each_cloud_after_its_points():
+    rng = np.random.default_rng(0)
+    points = rng.normal(size=(3, 2, 3)).astype(np.float32)
+    out = widened(points, 5)
+    assert out.shape == (3, 5, 3) and out.dtype == np.float32
+    np.testing.assert_array_equal(out[:, :2], points)
+    assert not out[:, 2:].any()
+    ids = widened(np.arange(6).reshape(3, 2), 4, -1)
+    np.testing.assert_array_equal(ids, [[0, 1, -1, -1], [2, 3, -1, -1], [4, 5, -1, -1]])
+    np.testing.assert_array_equal(widened(np.ones((2, 3), bool), 3, False), np.ones((2, 3), bool))
+    with pytest.raises(ValueError, match="width n >= 3"):
+        widened(np.zeros((1, 3)), 2)

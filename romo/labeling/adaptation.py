@@ -24,6 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from romo.labeling.hands import widened
+
 
 @dataclass(frozen=True)
 class HandAdaptation:
@@ -101,11 +103,9 @@ class HandClouds:
         n = max(p[1].shape[1] for p in self._parts)
         frames = np.concatenate([p[0] for p in self._parts])
         side = np.concatenate([p[4] for p in self._parts]).astype(np.int64)
-        widen = lambda a, fill: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2),  # noqa: E731
-                                       constant_values=fill)
-        points = np.concatenate([widen(p[1], 0) for p in self._parts]).astype(np.float32)
-        mask = np.concatenate([widen(p[2], False) for p in self._parts])
-        ids = np.concatenate([widen(p[3], -1) for p in self._parts]).astype(np.int64)
+        points = np.concatenate([widened(p[1], n) for p in self._parts]).astype(np.float32)
+        mask = np.concatenate([widened(p[2], n, False) for p in self._parts])
+        ids = np.concatenate([widened(p[3], n, -1) for p in self._parts]).astype(np.int64)
         order = np.lexsort((side, frames))
         return points[order], mask[order], ids[order], side[order]
 

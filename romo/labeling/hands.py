@@ -51,6 +51,14 @@ class HandRig:
         return cls(rest[wrist_index["right"]], rest[finger_index["right"]].mean(0), wrist_index, finger_index)
 
 
+def widened(clouds: np.ndarray, n: int, fill=0) -> np.ndarray:
+    """(C, n, ...) the clouds (C, m, ...) (points, masks, ids: any trailing shape) padded
+    with fill from slot m to n >= m, as the hand net's padded batches hold them."""
+    if n < clouds.shape[1]:
+        raise ValueError(f"widened: expected a width n >= {clouds.shape[1]}, got {n}")
+    return np.pad(clouds, [(0, 0), (0, n - clouds.shape[1])] + [(0, 0)] * (clouds.ndim - 2), constant_values=fill)
+
+
 def rigid_fit(observed: np.ndarray, rest: np.ndarray, weights, min_markers: int = 3,
               max_rms: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Weighted rigid fits (Kabsch, C++) of rest marker positions to observed ones.

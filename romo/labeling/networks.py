@@ -27,7 +27,7 @@ from romo.kernels import centre_frames, repack
 from romo.labeling.config import LabelConfig
 from romo.labeling.hand_refit import refit_hand_frames
 from romo.labeling.hands import (MIRROR, HandRig, fill_missing_frames, fit_hand_frames, rigid_fit, steady_rotations,
-                                 to_hand_frame)
+                                 to_hand_frame, widened)
 from romo.labeling.sides import most_confident_points
 from romo.labeling.turns import contested_frames, prefer_reference
 from romo.takes import RawTake
@@ -453,11 +453,10 @@ class _HandBatch:
 
     def __init__(self, points, masks, slots, weights, B: int):
         n = max(h.shape[1] for h in points)
-        pad = lambda a, fill: np.pad(a, [(0, 0), (0, n - a.shape[1])] + [(0, 0)] * (a.ndim - 2), constant_values=fill)  # noqa: E731
-        self.points = np.concatenate([pad(h, 0) for h in points]).astype(np.float32)
-        self.mask = np.concatenate([pad(h, False) for h in masks])
-        self.slots = np.concatenate([pad(h, -1) for h in slots])[self.mask]
-        self.weights = np.concatenate([pad(h, 0) for h in weights])[self.mask]
+        self.points = np.concatenate([widened(h, n) for h in points]).astype(np.float32)
+        self.mask = np.concatenate([widened(h, n, False) for h in masks])
+        self.slots = np.concatenate([widened(h, n, -1) for h in slots])[self.mask]
+        self.weights = np.concatenate([widened(h, n) for h in weights])[self.mask]
         self.side = np.repeat([0, 1], B)[:, None].repeat(n, 1)[self.mask]
         self.B = B
 
@@ -465,7 +464,7 @@ class _HandBatch:
         """The same clouds (same points, masks and weights) at other positions: (B, n_k, 3) per side."""
         out = copy.copy(self)
         n = self.points.shape[1]
-        out.points = np.concatenate([np.pad(p, [(0, 0), (0, n - p.shape[1]), (0, 0)]) for p in points_per_side]).astype(np.float32)
+        out.points = np.concatenate([widened(p, n) for p in points_per_side]).astype(np.float32)
         return out
 
 
