@@ -7,7 +7,7 @@ import torch
 
 from romo.labeling.adaptation import HandAdaptation, HandClouds, adapted_hand_net, adapted_model, hand_targets
 from romo.labeling.model import LabelingModel
-from romo.labeling.networks import network_confidences
+from romo.labeling.networks import BodyStages, network_confidences
 from romo.labeling.pipeline import LabelConfig, label_take
 from romo.nets.labeler import LabelerNet, assignment_loss
 from romo.takes import RawTake
@@ -122,7 +122,8 @@ def test_the_adapted_hand_net_fits_its_targets_and_leaves_the_net_alone(rng):
 
 def test_adaptation_settings_are_checked():
     for bad in ({"steps": -1}, {"steps": 2.5}, {"steps": True}, {"lr": 0.0}, {"lr": float("nan")}, {"batch": 0},
-                {"max_frames": 0}, {"null_weight": 0.0}, {"null_weight": 1.5}, {"seed": -1}):
+                {"max_frames": 0}, {"null_weight": 0.0}, {"null_weight": 1.5}, {"seed": -1}, {"reuse_frames": -1},
+                {"reuse_frames": 1.5}):
         with pytest.raises(ValueError, match=f"HandAdaptation.{next(iter(bad))}: expected"):
             HandAdaptation(**bad)
     with pytest.raises(ValueError, match="LabelConfig.hand_adaptation: expected a HandAdaptation or None"):
@@ -244,3 +245,84 @@ def test_the_seed_scores_refuse_what_they_cannot_draw():
         label_eval.adaptation_seed_scores(whole, [take], parts, [0])
     with pytest.raises(ValueError, match="HandAdaptation.seed"):
         label_eval.adaptation_seed_scores(model, [take], parts, [-1])
+
+
+def _hand_only(model, seed=7):
+    """The model with another hand net (as the adaptation gives it): the same body stages."""
+    other = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=model.hand_aligner
+                                    is not None, hand_wrist_labels=model.hand_wrist_labels, seed=seed)
+    return dataclasses.replace(model, hand=other.hand)
+
+
+@pytest.mark.parametrize("hand_aligner", [True, False])
+@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("reuse_frames", [0, 10, 100])
+def test_a_second_pass_on_kept_body_stages_gives_the_same_answers(hand_aligner, workers, reuse_frames):
+    # A pass with another hand net on the first pass's BodyStages (all batches, one of the
+    # three, or the rotations only) equals that pass run from scratch, to the bit.
+    take = still_take(frames=24)
+    raw = RawTake(take.points, take.offsets, take.rate)
+    model = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=hand_aligner,
+                                    hand_wrist_labels=True)
+    config = LabelConfig(batch_frames=8, workers=workers)
+    stages = BodyStages(reuse_frames)
+    first = network_confidences(model, raw, config, None, stages)
+    assert len(stages) == min(24, 8 * (reuse_frames // 8)) and stages.rotations.shape == (24, 3, 3)
+    for a, b in zip(first, network_confidences(model, raw, config)):
+        np.testing.assert_array_equal(a, b)
+    other = _hand_only(model)
+    fresh = network_confidences(other, raw, config)
+    for a, b in zip(network_confidences(other, raw, config, None, stages), fresh):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(fresh[0], first[0])  # the hand net's answers did change
+
+
+def test_a_second_pass_runs_the_hand_net_alone_on_the_kept_batches(monkeypatch):
+    from romo.labeling import networks
+
+    _, raw, model = _tiny()  # 24 frames
+    calls = {"body": 0, "rotations": 0}
+    body_stage, rotations = networks._body_stage, networks.body_rotations
+
+    def count(name, f):
+        def counted(*args, **kwargs):
+            calls[name] += 1
+            return f(*args, **kwargs)
+        return counted
+
+    monkeypatch.setattr(networks, "_body_stage", count("body", body_stage))
+    monkeypatch.setattr(networks, "body_rotations", count("rotations", rotations))
+    config = LabelConfig(batch_frames=8, workers=1)
+    stages = BodyStages(16)  # two of the three batches
+    network_confidences(model, raw, config, None, stages)
+    assert calls == {"body": 3, "rotations": 1} and len(stages) == 16
+    network_confidences(_hand_only(model), raw, config, None, stages)
+    assert calls == {"body": 4, "rotations": 1} and len(stages) == 16
+    # label_take's second pass takes them from its first.
+    calls.update(body=0, rotations=0)
+    label_take(raw, model, dataclasses.replace(config, hand_adaptation=HandAdaptation(steps=2, reuse_frames=16)))
+    assert calls == {"body": 4, "rotations": 1}
+    calls.update(body=0, rotations=0)
+    label_take(raw, model, dataclasses.replace(config, hand_adaptation=HandAdaptation(steps=2, reuse_frames=0)))
+    assert calls == {"body": 6, "rotations": 1}
+
+
+def test_body_stages_refuse_another_take_config_or_body():
+    take, raw, model = _tiny()
+    config = LabelConfig(batch_frames=8, workers=1)
+    stages = BodyStages(100)
+    network_confidences(model, raw, config, None, stages)
+    # The hand net, the adaptation and the threads may change.
+    network_confidences(_hand_only(model), raw, dataclasses.replace(config, hand_adaptation=None, workers=2), None,
+                        stages)
+    twin = RawTake(take.points.copy(), take.offsets, take.rate)
+    retrained = LabelingModel.untrained(sizes={n: (16, 1) for n in LabelingModel.NETS}, hand_aligner=True,
+                                        hand_wrist_labels=True, seed=3)
+    for m, r, c in ((model, twin, config), (model, raw, dataclasses.replace(config, route_threshold=0.3)),
+                    (dataclasses.replace(model, body=retrained.body), raw, config),
+                    (dataclasses.replace(model, segmenter=retrained.segmenter), raw, config)):
+        with pytest.raises(ValueError, match="BodyStages: kept for another take, config or model's body stages"):
+            network_confidences(m, r, c, None, stages)
+    for bad in (-1, 2.5, True, None):
+        with pytest.raises(ValueError, match="BodyStages: max_frames expected an int >= 0"):
+            BodyStages(bad)

@@ -713,7 +713,8 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     passes = []
     real = label_eval.network_confidences
     monkeypatch.setattr(label_eval, "network_confidences",
-                        lambda m, raw, cfg, clouds=None: passes.append((cfg, clouds, m)) or real(m, raw, cfg, clouds))
+                        lambda m, raw, cfg, clouds=None, stages=None: passes.append((cfg, clouds, m, stages))
+                        or real(m, raw, cfg, clouds, stages))
     out = label_eval.evaluate(model, [take, take], default_template().layout.parts, per_take=True)
     assert set(out) == set(label_eval.ABLATIONS)
     # Every row's name fits the table's first column.
@@ -732,15 +733,18 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     # hand clouds and labels without the adaptation, its second runs the adapted hand net
     # (the row without the adaptation is the full row's first pass).
     seen = [(c.hand_steady_s, c.body_steady_s, c.turn_guard, c.hand_drop_sure_other, c.hand_wrist_weight, c.hand_refit)
-            for c, _, _ in passes]
+            for c, _, _, _ in passes]
     h, b, g, w, r = full.hand_steady_s, full.body_steady_s, full.turn_guard, full.hand_wrist_weight, full.hand_refit
     configs = [(h, b, g, True, w, r), (0.0, 0.0, g, True, w, r), (h, b, None, True, w, r), (h, b, g, False, w, r),
                (h, b, g, True, 0.0, r), (h, b, g, True, w, None)]
     assert seen == [c for c in configs for _ in range(2)] * 2
-    for k, (cfg, clouds, m) in enumerate(passes):
+    for k, (cfg, clouds, m, stages) in enumerate(passes):
         first = k % 2 == 0
         assert (cfg.hand_adaptation is None) == first and (clouds is not None) == first
         assert (m is model) == first and (m.hand is model.hand) == first
+        # the second pass takes its body stages from its own first pass, as label_take does
+        assert stages is not None and (first or stages is passes[k - 1][3])
+        assert first or all(s is not stages for _, _, _, s in passes[:k - 1])
 
 
 def test_label_config_rejects_bad_values():

@@ -30,6 +30,7 @@ import numpy as np
 
 from romo.eval.metrics import label_scores
 from romo.labeling.adaptation import HandClouds, adapted_model
+from romo.labeling.networks import BodyStages
 from romo.labeling.pipeline import LabelConfig, labels_from_confidences, network_confidences
 from romo.takes import RawTake
 from romo.train.split import TRAINING_GRASPS
@@ -191,20 +192,22 @@ def _network_run(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray, runs:
 
 
 def _first_pass(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray):
-    """(confidences, features, hand clouds, point labels under cfg) of the pass without the
-    adaptation, as label_take's first pass gives them (cfg.hand_adaptation set)."""
+    """(confidences, features, hand clouds, point labels under cfg, body stages) of the pass
+    without the adaptation, as label_take's first pass gives them (cfg.hand_adaptation set)."""
     clouds = HandClouds(raw.n_frames, cfg.hand_adaptation.max_frames)
-    conf, feats = network_confidences(model, raw, dataclasses.replace(cfg, hand_adaptation=None), clouds)
+    stages = BodyStages(cfg.hand_adaptation.reuse_frames)
+    conf, feats = network_confidences(model, raw, dataclasses.replace(cfg, hand_adaptation=None), clouds, stages)
     labels = labels_from_confidences(raw, conf, feats, tuple(model.marker_names), cfg, parts).point_labels
-    return conf, feats, clouds, labels
+    return conf, feats, clouds, labels, stages
 
 
 def _second_pass(model, raw: RawTake, cfg: LabelConfig, first, adaptation):
     """(confidences, features) of the pass with the hand net adapted (adaptation) on a
-    _first_pass's clouds and labels; the first pass's own when nothing was adapted."""
-    conf, feats, clouds, labels = first
+    _first_pass's clouds and labels, reusing its body stages as label_take does; the
+    first pass's own when nothing was adapted."""
+    conf, feats, clouds, labels, stages = first
     adapted = adapted_model(model, clouds, labels, adaptation)
-    return (conf, feats) if adapted is model else network_confidences(adapted, raw, cfg)
+    return (conf, feats) if adapted is model else network_confidences(adapted, raw, cfg, None, stages)
 
 
 def format_table(results) -> str:

@@ -35,7 +35,11 @@ class HandAdaptation:
     bounds memory and the steps' reach on long takes; null_weight: the weight of the
     dustbin's entries in the loss (LabelerTrainConfig.null_weight, as the hand net was
     trained); seed: the draw of each step's clouds (the labels do not depend on
-    LabelConfig.workers).
+    LabelConfig.workers); reuse_frames: the second pass takes the first pass's body stage
+    (networks.BodyStages: the root rotations, and the segmentation, body net and hand
+    frames of the batches of at most this many frames, about 59 KB a frame at 80
+    points) instead of working it out again, and runs the hand net alone there; the
+    labels are the same whatever its value (0: the rotations only).
 
     The settings were chosen on training-split takes (seeds 777,000 + i, 600 frames;
     docs/labeling.md, stage 9): as shipped, 100 steps at 1e-4 on 32 clouds raise hand F1
@@ -51,6 +55,7 @@ class HandAdaptation:
     max_frames: int = 4096
     null_weight: float = 0.1
     seed: int = 0
+    reuse_frames: int = 4096
 
     def __post_init__(self):
         def whole(v, low):
@@ -63,6 +68,7 @@ class HandAdaptation:
             "max_frames": (self.max_frames, "an int >= 1", whole(self.max_frames, 1)),
             "null_weight": (self.null_weight, "in (0, 1]", 0 < self.null_weight <= 1),
             "seed": (self.seed, "an int >= 0", whole(self.seed, 0)),
+            "reuse_frames": (self.reuse_frames, "an int >= 0", whole(self.reuse_frames, 0)),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:

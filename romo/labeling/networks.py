@@ -10,7 +10,9 @@ the dustbin, and its features for the tracklets.
    hands.py) and the hand net in it, then the refit passes (hand_refit.py).
 
 network_batches yields them batch by batch (side by side on the cores: workers);
-network_confidences gathers a whole take's for evaluation.
+network_confidences gathers a whole take's for evaluation. Steps 1-3 and the hand
+frames of step 4 do not depend on the hand net: a BodyStages keeps them from one pass
+for the next, which only changes the hand net (the adaptation's second pass).
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import collections
 import concurrent.futures
 import contextlib
 import copy
+import dataclasses
 import threading
 
 import numpy as np
@@ -344,11 +347,14 @@ def _root_fit(model, rows: np.ndarray, slots: np.ndarray, frame: np.ndarray, ali
 
 
 def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float,
-                  rotations: np.ndarray | None = None, hand_clouds=None, first_frame: int = 0, first_point: int = 0):
+                  rotations: np.ndarray | None = None, hand_clouds=None, first_frame: int = 0, first_point: int = 0,
+                  body_stages: BodyStages | None = None):
     """RoMo's stages on one padded batch of centred frames: align, segment, body net, hand
-    frames, hand net. Returns per valid point (in batch order) the confidences over the
-    73 labels + dustbin and the features [body | left hand | right hand]. rate: frames
-    per second (the steady rotations' windows, see hands.steady_rotations).
+    frames (_body_stage), hand net. Returns per valid point (in batch order) the
+    confidences over the 73 labels + dustbin and the features [body | left hand | right
+    hand]. rate: frames per second (the steady rotations' windows, see
+    hands.steady_rotations). body_stages: where the batch's body stage is taken from
+    when an earlier pass kept it there, and kept when there is room (BodyStages).
 
     Routing is soft: a point goes to every part net whose segmentation probability is
     over config.route_threshold, and its confidences are the mixture
@@ -364,6 +370,63 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
     labeled by both nets rather than lost to one. rotations: (B, 3, 3) the batch's root
     rotations (body_rotations); None: the aligner's on this batch (_aligned).
     """
+    stage = None if body_stages is None else body_stages.batch(first_frame)
+    if stage is None:
+        stage = _body_stage(model, pts, mask, config, rate, rotations)
+        if body_stages is not None:
+            body_stages.keep(first_frame, len(pts), stage)
+    n_finger = len(model.rig.finger_index["right"])
+    conf, feats, hands = stage.mixture(n_finger), stage.features(model.hand.width), stage.hands  # new arrays: the stage is kept
+    if hand_clouds is not None:
+        ids = np.full(hands.mask.shape, -1, np.int64)
+        ids[hands.mask] = first_point + hands.slots
+        hand_clouds.add(first_frame + np.tile(np.arange(hands.B), 2), hands.points, hands.mask, ids,
+                        np.repeat([0, 1], hands.B))
+    if hands.mask.any():
+        rows, f = _part_confidences(model.hand, hands.points, hands.mask, config.sinkhorn_iters)
+        if config.hand_refit is not None and stage.about_centres:
+            rows, f = _refitted_hands(model, conf, stage.body_rows, hands, rows, f, stage.about_centres, stage.mask,
+                                      stage.frame, config, rate)
+        _mix_hands(model, conf, feats, stage.body_rows, hands, rows, f, model.body.width)
+    total = conf.sum(1, keepdims=True)
+    return conf / np.maximum(total, 1e-12), feats
+
+
+@dataclasses.dataclass(frozen=True)
+class _BodyStage:
+    """One batch's work before the hand net (_body_stage), the same for every hand net,
+    for its V valid points: body_conf (V, 54) the mixture's 53 body columns and dustbin
+    before the hands' answers (its finger columns are zero until then), body_feats
+    (V, d_body) the body net's features, body_rows (V, 54) the body net's own
+    confidences, the hand net's clouds (_HandBatch), about_centres (per side (about, R,
+    keep), as _refitted_hands takes them; empty without a hand aligner), the batch's
+    mask (B, n) and frame (V,) of each valid point."""
+
+    body_conf: np.ndarray
+    body_feats: np.ndarray
+    body_rows: np.ndarray
+    hands: _HandBatch
+    about_centres: list
+    mask: np.ndarray
+    frame: np.ndarray
+
+    def mixture(self, n_finger: int) -> np.ndarray:
+        """(V, 53 + 2 n_finger + 1) a new copy of the mixture before the hands' answers."""
+        conf = np.zeros((len(self.body_conf), self.body_conf.shape[1] + 2 * n_finger), np.float32)
+        conf[:, :self.body_conf.shape[1] - 1] = self.body_conf[:, :-1]
+        conf[:, -1] = self.body_conf[:, -1]
+        return conf
+
+    def features(self, d_hand: int) -> np.ndarray:
+        """(V, d_body + 2 d_hand) a new copy of the features, the hands' columns zero."""
+        feats = np.zeros((len(self.body_feats), self.body_feats.shape[1] + 2 * d_hand), np.float32)
+        feats[:, :self.body_feats.shape[1]] = self.body_feats
+        return feats
+
+
+def _body_stage(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, rate: float,
+                rotations: np.ndarray | None = None) -> _BodyStage:
+    """_staged_batch's stages up to the hand net: align, segment, body net, hand frames."""
     B = len(pts)
     aligned = _aligned(model, pts, mask, config, rate, rotations)
     frame, slot = _frame_and_slot(mask)
@@ -433,17 +496,9 @@ def _staged_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig,
         hand_slot.append(hs)
         hand_weight.append(hw)
     hands = _HandBatch(hand_in, hand_mask, hand_slot, hand_weight, B)
-    if hand_clouds is not None:
-        ids = np.full(hands.mask.shape, -1, np.int64)
-        ids[hands.mask] = first_point + hands.slots
-        hand_clouds.add(first_frame + np.tile(np.arange(B), 2), hands.points, hands.mask, ids, np.repeat([0, 1], B))
-    if hands.mask.any():
-        rows, f = _part_confidences(model.hand, hands.points, hands.mask, config.sinkhorn_iters)
-        if config.hand_refit is not None and about_centres:
-            rows, f = _refitted_hands(model, conf, body_rows, hands, rows, f, about_centres, mask, frame, config, rate)
-        _mix_hands(model, conf, feats, body_rows, hands, rows, f, d_body)
-    total = conf.sum(1, keepdims=True)
-    return conf / np.maximum(total, 1e-12), feats
+    # kept as the body columns only: a BodyStages holds these for thousands of frames
+    return _BodyStage(np.concatenate([conf[:, :n_body], conf[:, L:]], 1), feats[:, :d_body].copy(), body_rows, hands,
+                      about_centres, mask, frame)
 
 
 class _HandBatch:
@@ -570,7 +625,63 @@ def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, 
     return _part_confidences(model.whole, _aligned(model, pts, mask, config, rate), mask, config.sinkhorn_iters)
 
 
-def network_batches(model, raw: RawTake, config: LabelConfig, hand_clouds=None):
+class BodyStages:
+    """What a pass of a staged model's network stage would work out again in a second pass
+    with another hand net (the adaptation's, adaptation.py): the take's root rotations
+    (body_rotations, (T, 3, 3)) and, for at most max_frames frames, each batch's stage
+    before the hand net (_body_stage: the aligned frames' segmentation, the body net, the
+    hand frames), about 59 KB a frame at 80 points. network_batches keeps them in the
+    first pass and takes them in the next, which then runs the hand net alone on those
+    batches and the whole network stage on the rest; the answers are the same either way.
+
+    Good for one take, one config and the body stages of one model: a pass with a model
+    whose aligner, segmenter, body net, hand aligner or configs are other objects, or on
+    another take or config, raises a ValueError (the hand net and config.hand_adaptation
+    may differ). Safe to fill from network_batches' threads."""
+
+    def __init__(self, max_frames: int):
+        if not isinstance(max_frames, (int, np.integer)) or isinstance(max_frames, bool) or max_frames < 0:
+            raise ValueError(f"BodyStages: max_frames expected an int >= 0, got {max_frames!r}")
+        self.max_frames = int(max_frames)
+        self.rotations = None
+        self._batches = {}
+        self._frames = 0
+        self._owner = None
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        """The frames whose batches are kept."""
+        return self._frames
+
+    def claim(self, model, raw: RawTake, config: LabelConfig) -> None:
+        """Ties the stages to this take, config and model's body stages (the first call), or
+        checks that a later pass has the same (ValueError if not)."""
+        owner = (raw, dataclasses.replace(config, hand_adaptation=None, workers=None), model.aligner, model.segmenter,
+                 model.body, model.hand_aligner, model.configs)
+        with self._lock:
+            if self._owner is None:
+                self._owner = owner
+                return
+        same = (all(a is b for a, b in zip(owner[:1] + owner[2:], self._owner[:1] + self._owner[2:]))
+                and owner[1] == self._owner[1])
+        if not same:
+            raise ValueError("BodyStages: kept for another take, config or model's body stages; a second pass "
+                             "may change the hand net and config.hand_adaptation only")
+
+    def batch(self, t0: int) -> _BodyStage | None:
+        """The kept stage of the batch of frames from t0, or None."""
+        return self._batches.get(t0)
+
+    def keep(self, t0: int, n_frames: int, stage: _BodyStage) -> None:
+        """Keeps the stage of the batch of n_frames frames from t0 if that stays within max_frames."""
+        with self._lock:
+            if t0 not in self._batches and self._frames + n_frames <= self.max_frames:
+                self._batches[t0] = stage
+                self._frames += n_frames
+
+
+def network_batches(model, raw: RawTake, config: LabelConfig, hand_clouds=None,
+                    body_stages: BodyStages | None = None):
     """Yields, in order, for each batch of config.batch_frames frames [t0, t1), (t0, t1,
     confidences (V, L + 1) (last column: dustbin), features (V, d)) of its V points;
     every frame is centred on its mean first.
@@ -587,21 +698,28 @@ def network_batches(model, raw: RawTake, config: LabelConfig, hand_clouds=None):
     same threads): the turn guard compares frames on both sides of the aligner's jumps,
     which may lie in different batches. They take (T, 3, 3) floats; nothing else is held
     for the take but what hand_clouds (an adaptation.HandClouds, or None) keeps of the
-    hand net's clouds (a staged model's; bounded by its max_frames)."""
+    hand net's clouds (a staged model's; bounded by its max_frames) and what body_stages
+    (a BodyStages, or None; bounded by its max_frames) keeps for the next pass: a staged
+    model's batches found there run the hand net alone."""
+    if body_stages is not None and model.staged:
+        body_stages.claim(model, raw, config)
+    else:
+        body_stages = None
     workers = _user_torch_threads() if config.workers is None else config.workers
     starts = range(0, raw.n_frames, config.batch_frames)
     if workers <= 1 or len(starts) <= 1:
-        rotations = body_rotations(model, raw, config)
+        rotations = _take_rotations(model, raw, config, map, body_stages)
         for t0 in starts:
-            yield _network_batch(model, raw, config, t0, rotations, hand_clouds)
+            yield _network_batch(model, raw, config, t0, rotations, hand_clouds, body_stages)
         return
     pool = concurrent.futures.ThreadPoolExecutor(workers, initializer=kernels.set_num_threads, initargs=(1,))
     pending = collections.deque()
     try:
         with _single_threaded_torch():
-            rotations = body_rotations(model, raw, config, pool.map)
+            rotations = _take_rotations(model, raw, config, pool.map, body_stages)
             for t0 in starts:
-                pending.append(pool.submit(_network_batch, model, raw, config, t0, rotations, hand_clouds))
+                pending.append(pool.submit(_network_batch, model, raw, config, t0, rotations, hand_clouds,
+                                           body_stages))
                 if len(pending) > workers:
                     yield pending.popleft().result()
             while pending:
@@ -610,6 +728,15 @@ def network_batches(model, raw: RawTake, config: LabelConfig, hand_clouds=None):
         for future in pending:  # the consumer stopped early or a batch failed
             future.cancel()
         pool.shutdown(wait=True)
+
+
+def _take_rotations(model, raw: RawTake, config: LabelConfig, run, body_stages: BodyStages | None):
+    """body_rotations, taken from body_stages when an earlier pass kept them there."""
+    if body_stages is None:
+        return body_rotations(model, raw, config, run)
+    if body_stages.rotations is None:
+        body_stages.rotations = body_rotations(model, raw, config, run)
+    return body_stages.rotations
 
 
 # torch's thread count is process-wide: takes labeled at once from several threads share
@@ -648,30 +775,31 @@ def _single_threaded_torch():
 
 
 def _network_batch(model, raw: RawTake, config: LabelConfig, t0: int, rotations: np.ndarray | None = None,
-                   hand_clouds=None):
+                   hand_clouds=None, body_stages: BodyStages | None = None):
     """(t0, t1, confidences, features) of the batch of frames from t0 (network_batches);
-    rotations: (T, 3, 3) the take's root rotations (body_rotations) or None; hand_clouds:
-    as in _staged_batch."""
+    rotations: (T, 3, 3) the take's root rotations (body_rotations) or None; hand_clouds
+    and body_stages: as in _staged_batch."""
     t1 = min(raw.n_frames, t0 + config.batch_frames)
     if raw.offsets[t1] == raw.offsets[t0]:
         return t0, t1, np.zeros((0, len(model.marker_names) + 1), np.float32), None
     pts, mask = _frames_of(raw, np.arange(t0, t1))
     if model.staged:
         c, f = _staged_batch(model, pts, mask, config, raw.rate, None if rotations is None else rotations[t0:t1],
-                             hand_clouds, t0, int(raw.offsets[t0]))
+                             hand_clouds, t0, int(raw.offsets[t0]), body_stages)
     else:
         c, f = _whole_batch(model, pts, mask, config, raw.rate)
     return t0, t1, c, f
 
 
-def network_confidences(model, raw: RawTake, config: LabelConfig, hand_clouds=None) -> tuple[np.ndarray, np.ndarray]:
+def network_confidences(model, raw: RawTake, config: LabelConfig, hand_clouds=None,
+                        body_stages: BodyStages | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per-point confidences (P, L + 1) (last column: dustbin) and features (P, d) of a whole
     take (for evaluation: label_take itself never holds them for more than a batch);
-    hand_clouds: as in network_batches."""
+    hand_clouds and body_stages: as in network_batches."""
     P = len(raw.points)
     conf = np.zeros((P, len(model.marker_names) + 1), np.float32)
     feats = None
-    with contextlib.closing(network_batches(model, raw, config, hand_clouds)) as batches:
+    with contextlib.closing(network_batches(model, raw, config, hand_clouds, body_stages)) as batches:
         for t0, t1, c, f in batches:
             a, b = raw.offsets[t0], raw.offsets[t1]
             conf[a:b] = c

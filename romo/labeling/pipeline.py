@@ -24,7 +24,8 @@
    (label_batches: bounded memory on long takes);
 8. with config.hand_adaptation, a copy of the hand net adapted to the take on the hand
    clouds of steps 1-7 and the labels they gave (adaptation.py), and steps 1-7 again
-   with it.
+   with it; steps 1-3 and step 4's hand frames come back from the first pass where it
+   kept them (networks.BodyStages, HandAdaptation.reuse_frames).
 
 A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
 Steps 1-4 are the network stage (networks.py: network_batches), 5-7 the labeling stage
@@ -42,7 +43,7 @@ from romo import kernels
 from romo.labeling.adaptation import HandClouds, adapted_model
 from romo.labeling.config import LABEL_STAGE_FIELDS, LabelConfig
 from romo.labeling.continuity import mend_glitches
-from romo.labeling.networks import body_rotations, network_batches, network_confidences
+from romo.labeling.networks import BodyStages, body_rotations, network_batches, network_confidences
 from romo.labeling.rigid import check_labels, labeled_markers
 from romo.labeling.sides import resolve_sides, side_pairs
 from romo.labeling.tracklets import PartMotion, PartTrackletStreams, ScorePool, StickyParts, TrackletStream
@@ -102,7 +103,8 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
     default model shipped with romo); see the module docstring for the stages. Memory
     stays bounded on long takes: the networks' confidences and features live for one
     batch of config.batch_frames frames (label_batches), and with config.hand_adaptation
-    the first pass keeps the hand clouds of at most its max_frames frames."""
+    the first pass keeps the hand clouds of at most its max_frames frames and, for the
+    second pass, the body stage of at most its reuse_frames frames (networks.BodyStages)."""
     check_metres(raw)
     if model is None:
         from romo.labeling.model import load_model
@@ -110,17 +112,22 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
         model = load_model()
     adaptation = config.hand_adaptation if model.staged else None
     clouds = None if adaptation is None else HandClouds(raw.n_frames, adaptation.max_frames)
-    labeled = _one_pass(raw, model, config, clouds)
+    stages = None if adaptation is None else BodyStages(adaptation.reuse_frames)
+    labeled = _one_pass(raw, model, config, clouds, stages)
     if adaptation is None:
         return labeled
     adapted = adapted_model(model, clouds, labeled.point_labels, adaptation)
-    return labeled if adapted is model else _one_pass(raw, adapted, config)  # nothing adapted: the same labels
+    del clouds
+    # nothing adapted: the same labels
+    return labeled if adapted is model else _one_pass(raw, adapted, config, body_stages=stages)
 
 
-def _one_pass(raw: RawTake, model, config: LabelConfig, hand_clouds: HandClouds | None = None) -> LabeledTake:
-    """Steps 1-7 of the module docstring (hand_clouds: kept as network_batches says)."""
+def _one_pass(raw: RawTake, model, config: LabelConfig, hand_clouds: HandClouds | None = None,
+              body_stages: BodyStages | None = None) -> LabeledTake:
+    """Steps 1-7 of the module docstring (hand_clouds and body_stages: kept and taken as
+    network_batches says)."""
     # Closed on any exit, so that an error in the labeling stage cannot leave torch single-threaded.
-    with contextlib.closing(network_batches(model, raw, config, hand_clouds)) as batches:
+    with contextlib.closing(network_batches(model, raw, config, hand_clouds, body_stages)) as batches:
         return label_batches(raw, batches, tuple(model.marker_names), config, model.parts)
 
 
