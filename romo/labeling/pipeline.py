@@ -117,9 +117,10 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
     if adaptation is None:
         return labeled
     adapted = adapted_model(model, clouds, labeled.point_labels, adaptation)
-    del clouds
-    # nothing adapted: the same labels
-    return labeled if adapted is model else _one_pass(raw, adapted, config, body_stages=stages)
+    del clouds  # the second pass needs them no more: freed before it runs
+    if adapted is model:  # nothing adapted: the same labels
+        return labeled
+    return _one_pass(raw, adapted, config, body_stages=stages)
 
 
 def _one_pass(raw: RawTake, model, config: LabelConfig, hand_clouds: HandClouds | None = None,
