@@ -10,9 +10,10 @@ whole stage as label_take runs it by default (two network batches side by side,
 LabelConfig.workers; two passes with the hand net adapted to the take in between,
 LabelConfig.hand_adaptation; the second pass reuses the first's body stage,
 HandAdaptation.reuse_frames), of the same without that reuse (reuse_frames=0: the
-second pass runs the whole network stage again), of one pass without the adaptation, and, in the same run,
-of one pass one batch at a time on both threads (workers=1), with the networks' share
-of that (their Sinkhorn included, timed batch by batch). Target: >= 2,000 frames/s.
+second pass runs the whole network stage again), of one pass without the adaptation,
+and, in the same run, of one pass one batch at a time on both threads (workers=1), with
+the networks' share of that (their Sinkhorn included, timed batch by batch). Target:
+>= 2,000 frames/s.
 
 As a reference measured in the same run (the machines are shared and noisy), the
 same take goes through the shipped SOMA-like single-network model

@@ -438,22 +438,22 @@ def _body_stage(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, r
             weight, body_run = _segment_and_body(model, aligned, mask, slot, config)
     V = int(mask.sum())
     rig = model.rig
-    n_body, n_finger = 53, len(rig.finger_index["right"])
-    L = n_body + 2 * n_finger
-    conf = np.zeros((V, L + 1), np.float32)
-    d_body, d_hand = model.body.width, model.hand.width
-    feats = np.zeros((V, d_body + 2 * d_hand), np.float32)
+    n_body = 53
+    # Only the body's columns: the finger columns and hand features stay zero until the
+    # hand net's answers (_BodyStage.mixture), and a BodyStages holds these for thousands of frames.
+    body_conf = np.zeros((V, n_body + 1), np.float32)
+    body_feats = np.zeros((V, model.body.width), np.float32)
     tau = config.route_threshold
 
     rows, idx, w, f = body_run
     w = w[:, None]
-    conf[idx, :n_body] = w * rows[:, :-1]
+    body_conf[idx, :n_body] = w * rows[:, :-1]
     if model.body_sees_fingers:  # the body dustbin is ghosts and hands: only the ghosts' share stays a ghost's
         weight.update(_body_routed_weights(weight, rows, idx, slot, mask))
-        conf[:, L] = weight["ghost"][mask]  # every valid point, in batch order
+        body_conf[:, -1] = weight["ghost"][mask]  # every valid point, in batch order
     else:
-        conf[idx, L] = w[:, 0] * rows[:, -1]
-    feats[idx, :d_body] = f
+        body_conf[idx, -1] = w[:, 0] * rows[:, -1]
+    body_feats[idx] = f
     raw_flat = pts[mask]
     body_rows = np.zeros((V, n_body + 1), np.float32)  # the body net's own confidences, by slot
     body_rows[idx] = rows
@@ -496,9 +496,7 @@ def _body_stage(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, r
         hand_slot.append(hs)
         hand_weight.append(hw)
     hands = _HandBatch(hand_in, hand_mask, hand_slot, hand_weight, B)
-    # kept as the body columns only: a BodyStages holds these for thousands of frames
-    return _BodyStage(np.concatenate([conf[:, :n_body], conf[:, L:]], 1), feats[:, :d_body].copy(), body_rows, hands,
-                      about_centres, mask, frame)
+    return _BodyStage(body_conf, body_feats, body_rows, hands, about_centres, mask, frame)
 
 
 class _HandBatch:
@@ -656,15 +654,14 @@ class BodyStages:
     def claim(self, model, raw: RawTake, config: LabelConfig) -> None:
         """Ties the stages to this take, config and model's body stages (the first call), or
         checks that a later pass has the same (ValueError if not)."""
-        owner = (raw, dataclasses.replace(config, hand_adaptation=None, workers=None), model.aligner, model.segmenter,
-                 model.body, model.hand_aligner, model.configs)
+        objects = (raw, model.aligner, model.segmenter, model.body, model.hand_aligner, model.configs)
+        settings = dataclasses.replace(config, hand_adaptation=None, workers=None)
         with self._lock:
             if self._owner is None:
-                self._owner = owner
+                self._owner = objects, settings
                 return
-        same = (all(a is b for a, b in zip(owner[:1] + owner[2:], self._owner[:1] + self._owner[2:]))
-                and owner[1] == self._owner[1])
-        if not same:
+        kept_objects, kept_settings = self._owner
+        if not (all(a is b for a, b in zip(objects, kept_objects)) and settings == kept_settings):
             raise ValueError("BodyStages: kept for another take, config or model's body stages; a second pass "
                              "may change the hand net and config.hand_adaptation only")
 
