@@ -7,13 +7,13 @@ as label_take does) with the default model (or --model; --untrained:
 freshly initialised networks of the default sizes, when no model is at hand) on a
 synthetic 73-marker take with ghosts, on 2 threads, and prints the time of the
 whole stage as label_take runs it by default (two network batches side by side,
-LabelConfig.workers; two passes with the hand net adapted to the take in between,
-LabelConfig.hand_adaptation; the second pass reuses the first's body stage,
-HandAdaptation.reuse_frames), of the same without that reuse (reuse_frames=0: the
-second pass runs the whole network stage again), of one pass without the adaptation,
-and, in the same run, of one pass one batch at a time on both threads (workers=1), with
-the networks' share of that (their Sinkhorn included, timed batch by batch). Target:
->= 2,000 frames/s.
+LabelConfig.workers; a first pass, then HandAdaptation.rounds passes, each with the hand
+net adapted to the take once more, LabelConfig.hand_adaptation; those passes reuse the
+first's body stage, HandAdaptation.reuse_frames), of the same without that reuse
+(reuse_frames=0: each pass runs the whole network stage again), of one round only (two
+passes), of one pass without the adaptation, and, in the same run, of one pass one batch
+at a time on both threads (workers=1), with the networks' share of that (their Sinkhorn
+included, timed batch by batch). Target: >= 2,000 frames/s.
 
 As a reference measured in the same run (the machines are shared and noisy), the
 same take goes through the shipped SOMA-like single-network model
@@ -84,18 +84,22 @@ def main(argv=None):
     label_batches(raw, timed(network_batches(model, raw, serial)), tuple(model.marker_names), serial, model.parts)
     t_serial = time.perf_counter() - t0
     t_net = t_net[0]
-    # As label_take runs by default: 2 batches side by side, single-threaded each, two passes.
+    # As label_take runs by default: 2 batches side by side, single-threaded each, the adapted passes.
     t0 = time.perf_counter()
     label_take(raw, model, cfg)
     t_all = time.perf_counter() - t0
     t0 = time.perf_counter()
     label_take(raw, model, one_pass)
     t_one = time.perf_counter() - t0
-    # The same two passes with the second running the whole network stage again.
+    # The same passes, each after the first running the whole network stage again.
     no_reuse = dataclasses.replace(cfg, hand_adaptation=dataclasses.replace(cfg.hand_adaptation, reuse_frames=0))
     t0 = time.perf_counter()
     label_take(raw, model, no_reuse)
     t_no_reuse = time.perf_counter() - t0
+    one_round = dataclasses.replace(cfg, hand_adaptation=dataclasses.replace(cfg.hand_adaptation, rounds=1))
+    t0 = time.perf_counter()
+    label_take(raw, model, one_round)
+    t_one_round = time.perf_counter() - t0
     reference = load_model(DEFAULT_MODEL.parent / "baseline_soma_like.pt")
     single = LabelConfig(use_tracklets=False)
     label_take(RawTake(raw.points[: raw.offsets[10]], raw.offsets[:11], raw.rate), reference, single)
@@ -108,6 +112,8 @@ def main(argv=None):
           f"whole_stage_s={t_all:.3f} frames_per_s={frames / t_all:.0f} "
           f"target=2000 met={'yes' if frames / t_all >= 2000 else 'no'} "
           f"one_pass_s={t_one:.3f} one_pass_frames_per_s={frames / t_one:.0f} "
+          f"rounds={cfg.hand_adaptation.rounds} one_round_s={t_one_round:.3f} "
+          f"one_round_frames_per_s={frames / t_one_round:.0f} "
           f"without_reuse_s={t_no_reuse:.3f} without_reuse_frames_per_s={frames / t_no_reuse:.0f} "
           f"reference_soma_like_frames_per_s={frames / t_ref:.0f} ratio_to_reference={t_ref / t_all:.3f}", flush=True)
 

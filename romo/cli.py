@@ -120,7 +120,18 @@ def _label_config(args: argparse.Namespace):
                                batch_frames=args.batch_frames, tracklets=tracklets,
                                rigid=None if args.no_rigid else config.rigid, workers=args.workers,
                                turn_guard=None if args.no_turn_guard else config.turn_guard,
-                               hand_adaptation=None if args.no_hand_adaptation else config.hand_adaptation)
+                               hand_adaptation=_hand_adaptation(args, config.hand_adaptation))
+
+
+def _hand_adaptation(args: argparse.Namespace, shipped):
+    """The HandAdaptation of `romo label --no-hand-adaptation / --adaptation-rounds N`."""
+    import dataclasses
+
+    if args.no_hand_adaptation:
+        if args.adaptation_rounds is not None:
+            raise ValueError("--no-hand-adaptation and --adaptation-rounds exclude each other: one pass, or N rounds")
+        return None
+    return shipped if args.adaptation_rounds is None else dataclasses.replace(shipped, rounds=args.adaptation_rounds)
 
 
 LABEL_FORMATS = ("c3d", "trc", "npz")
@@ -460,11 +471,15 @@ def build_parser() -> argparse.ArgumentParser:
                      help="track in world positions, not in frames that follow the body and each hand")
     lab.add_argument("--no-turn-guard", action="store_true",
                      help="keep the body aligner's rotations where they jump (no second opinion from the body net)")
+    from romo.labeling.adaptation import HandAdaptation
+    from romo.labeling.pipeline import LabelConfig
+
     lab.add_argument("--no-hand-adaptation", action="store_true",
                      help="one pass: the hand net as shipped, not adapted to each take (faster; default: a second "
                           "pass with a copy of the hand net adapted on the first pass's labels)")
-    from romo.labeling.pipeline import LabelConfig
-
+    lab.add_argument("--adaptation-rounds", type=int, metavar="N",
+                     help="times the hand net is adapted, each time on the labels of the pass the last round's net "
+                          f"gave, each followed by a pass (default {HandAdaptation.rounds})")
     lab.add_argument("--batch-frames", type=int, default=LabelConfig.batch_frames,
                      help=f"frames per network batch (default {LabelConfig.batch_frames})")
     lab.add_argument("--workers", type=int, default=None,

@@ -123,7 +123,7 @@ def test_the_adapted_hand_net_fits_its_targets_and_leaves_the_net_alone(rng):
 def test_adaptation_settings_are_checked():
     for bad in ({"steps": -1}, {"steps": 2.5}, {"steps": True}, {"lr": 0.0}, {"lr": float("nan")}, {"batch": 0},
                 {"max_frames": 0}, {"null_weight": 0.0}, {"null_weight": 1.5}, {"seed": -1}, {"reuse_frames": -1},
-                {"reuse_frames": 1.5}):
+                {"reuse_frames": 1.5}, {"rounds": 0}, {"rounds": 1.0}, {"rounds": True}):
         with pytest.raises(ValueError, match=f"HandAdaptation.{next(iter(bad))}: expected"):
             HandAdaptation(**bad)
     with pytest.raises(ValueError, match="LabelConfig.hand_adaptation: expected a HandAdaptation or None"):
@@ -184,7 +184,7 @@ def test_the_second_pass_labels_with_the_adapted_net(monkeypatch):
         return out
 
     monkeypatch.setattr(pipeline, "adapted_model", spy)
-    config = LabelConfig(batch_frames=8, hand_adaptation=HandAdaptation(steps=20, lr=1e-2, max_frames=12))
+    config = LabelConfig(batch_frames=8, hand_adaptation=HandAdaptation(steps=20, lr=1e-2, max_frames=12, rounds=1))
     out = label_take(raw, model, config)
     (kept, first_labels, adapted), = seen
     assert 0 < kept <= 2 * 12
@@ -193,6 +193,64 @@ def test_the_second_pass_labels_with_the_adapted_net(monkeypatch):
     assert adapted.hand is not model.hand
     assert any(not torch.equal(v, model.hand.state_dict()[k]) for k, v in adapted.hand.state_dict().items())
     np.testing.assert_array_equal(out.point_labels, label_take(raw, adapted, one_pass).point_labels)
+
+
+@pytest.mark.parametrize("rounds", [2, 3])
+def test_each_round_adapts_the_last_net_on_the_last_pass_labels(monkeypatch, rounds):
+    # Round r adapts round r - 1's net on the first pass's clouds with the labels of the
+    # pass that net gave; the take's labels are those of the last round's net, and the
+    # body stage is worked out once for all the passes.
+    from romo.labeling import networks, pipeline
+
+    _, raw, model = _tiny()
+    seen, body_calls = [], []
+    real, body_stage = pipeline.adapted_model, networks._body_stage
+
+    def spy(m, clouds, labels, adaptation):
+        out = real(m, clouds, labels, adaptation)
+        seen.append((m, clouds, labels.copy(), out))
+        return out
+
+    monkeypatch.setattr(pipeline, "adapted_model", spy)
+    monkeypatch.setattr(networks, "_body_stage", lambda *a, **k: body_calls.append(1) or body_stage(*a, **k))
+    adaptation = HandAdaptation(steps=20, lr=1e-2, max_frames=12, rounds=rounds)
+    config = LabelConfig(batch_frames=8, workers=1, hand_adaptation=adaptation)
+    out = label_take(raw, model, config)
+    assert len(seen) == rounds and len(body_calls) == 3  # 24 frames, batches of 8, one pass's worth
+    one_pass = dataclasses.replace(config, hand_adaptation=None)
+    assert seen[0][0] is model
+    np.testing.assert_array_equal(seen[0][2], label_take(raw, model, one_pass).point_labels)
+    for before, after in zip(seen, seen[1:]):
+        assert after[0] is before[3] and after[1] is seen[0][1]  # the last net, the first pass's clouds
+        np.testing.assert_array_equal(after[2], label_take(raw, before[3], one_pass).point_labels)
+    last = seen[-1][3]
+    assert any(not torch.equal(v, seen[-2][3].hand.state_dict()[k]) for k, v in last.hand.state_dict().items())
+    np.testing.assert_array_equal(out.point_labels, label_take(raw, last, one_pass).point_labels)
+    # One round more than a run of `rounds - 1` rounds: adapting once more on its labels.
+    shorter = label_take(raw, model, dataclasses.replace(config, hand_adaptation=dataclasses.replace(
+        adaptation, rounds=rounds - 1)))
+    np.testing.assert_array_equal(shorter.point_labels, seen[-1][2])
+
+
+def test_the_eval_adapts_as_many_rounds_as_label_take(monkeypatch):
+    # The eval's confidences are those of the last round's net, and its labels label_take's.
+    from romo.bodies import default_template
+    from romo.eval import label_eval
+
+    take, raw, model = _tiny()
+    parts = default_template().layout.parts
+    seen = []
+    real = label_eval.adapted_model
+    monkeypatch.setattr(label_eval, "adapted_model", lambda *a: seen.append(real(*a)) or seen[-1])
+    config = LabelConfig(batch_frames=8, hand_adaptation=HandAdaptation(steps=20, lr=1e-2, batch=4, rounds=2))
+    conf, feats = label_eval._network_run(model, raw, config, parts, {})
+    assert len(seen) == 2 and seen[1].hand is not seen[0].hand
+    one_pass = dataclasses.replace(config, hand_adaptation=None)
+    for a, b in zip((conf, feats), network_confidences(seen[1], raw, one_pass)):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(conf, network_confidences(seen[0], raw, one_pass)[0])
+    got = label_eval.take_labels(model, take, parts, {"row": config})["row"]
+    np.testing.assert_array_equal(got, label_take(raw, model, config).point_labels)
 
 
 def test_a_hand_net_without_weights_or_a_take_without_hands_is_not_adapted():
@@ -298,13 +356,16 @@ def test_a_second_pass_runs_the_hand_net_alone_on_the_kept_batches(monkeypatch):
     assert calls == {"body": 3, "rotations": 1} and len(stages) == 16
     network_confidences(_hand_only(model), raw, config, None, stages)
     assert calls == {"body": 4, "rotations": 1} and len(stages) == 16
-    # label_take's second pass takes them from its first.
-    calls.update(body=0, rotations=0)
-    label_take(raw, model, dataclasses.replace(config, hand_adaptation=HandAdaptation(steps=2, reuse_frames=16)))
-    assert calls == {"body": 4, "rotations": 1}
-    calls.update(body=0, rotations=0)
-    label_take(raw, model, dataclasses.replace(config, hand_adaptation=HandAdaptation(steps=2, reuse_frames=0)))
-    assert calls == {"body": 6, "rotations": 1}
+    # label_take's later passes take them from its first.
+    for rounds in (1, 2):
+        calls.update(body=0, rotations=0)
+        label_take(raw, model, dataclasses.replace(config, hand_adaptation=HandAdaptation(steps=2, reuse_frames=16,
+                                                                                          rounds=rounds)))
+        assert calls == {"body": 3 + rounds, "rotations": 1}
+        calls.update(body=0, rotations=0)
+        label_take(raw, model, dataclasses.replace(config, hand_adaptation=HandAdaptation(steps=2, reuse_frames=0,
+                                                                                          rounds=rounds)))
+        assert calls == {"body": 3 + 3 * rounds, "rotations": 1}
 
 
 def test_body_stages_refuse_another_take_config_or_body():

@@ -646,8 +646,11 @@ def test_romo_label_runs_on_the_raw_captures(shared_data, tiny_model_file, tmp_p
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d",
                                                     "--no-hand-adaptation"])).hand_adaptation is None
     assert _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--workers", "3"])).workers == 3
+    rounds = _label_config(build_parser().parse_args(["label", "x.c3d", "-o", "y.c3d", "--adaptation-rounds", "3"]))
+    assert rounds.hand_adaptation == dataclasses.replace(LabelConfig().hand_adaptation, rounds=3)
     for bad, message in ((["--q", "-1"], "q >= 0"), (["--batch-frames", "0"], "batch_frames"),
-                         (["--workers", "0"], "LabelConfig.workers")):
+                         (["--workers", "0"], "LabelConfig.workers"), (["--adaptation-rounds", "0"], "HandAdaptation.rounds"),
+                         (["--adaptation-rounds", "2", "--no-hand-adaptation"], "exclude each other")):
         assert main(["label", str(src), "-o", str(tmp_path / "y.c3d"), "--model", str(tiny_model_file)] + bad) == 1
         assert message in capsys.readouterr().err and not (tmp_path / "y.c3d").exists()
 
@@ -730,21 +733,25 @@ def test_eval_runs_the_networks_once_per_network_configuration(monkeypatch):
     assert len(lines) == 2 and lines[0].startswith("per take, q=1, body F1: ")
     assert len(lines[1].split(": ")[1].split()) == 2
     # Six network configurations, two takes; each configuration's first pass keeps the
-    # hand clouds and labels without the adaptation, its second runs the adapted hand net
-    # (the row without the adaptation is the full row's first pass).
+    # hand clouds and labels without the adaptation, each of its HandAdaptation.rounds
+    # passes after it runs the hand net adapted once more (the row without the adaptation
+    # is the full row's first pass).
     seen = [(c.hand_steady_s, c.body_steady_s, c.turn_guard, c.hand_drop_sure_other, c.hand_wrist_weight, c.hand_refit)
             for c, _, _, _ in passes]
     h, b, g, w, r = full.hand_steady_s, full.body_steady_s, full.turn_guard, full.hand_wrist_weight, full.hand_refit
     configs = [(h, b, g, True, w, r), (0.0, 0.0, g, True, w, r), (h, b, None, True, w, r), (h, b, g, False, w, r),
                (h, b, g, True, 0.0, r), (h, b, g, True, w, None)]
-    assert seen == [c for c in configs for _ in range(2)] * 2
+    per_config = 1 + full.hand_adaptation.rounds
+    assert per_config >= 2 and seen == [c for c in configs for _ in range(per_config)] * 2
     for k, (cfg, clouds, m, stages) in enumerate(passes):
-        first = k % 2 == 0
+        start = k - k % per_config  # the configuration's first pass
+        first = k == start
         assert (cfg.hand_adaptation is None) == first and (clouds is not None) == first
         assert (m is model) == first and (m.hand is model.hand) == first
-        # the second pass takes its body stages from its own first pass, as label_take does
-        assert stages is not None and (first or stages is passes[k - 1][3])
-        assert first or all(s is not stages for _, _, _, s in passes[:k - 1])
+        assert first or m.hand is not passes[k - 1][2].hand  # adapted again each round
+        # the later passes take their body stages from their own first pass, as label_take does
+        assert stages is not None and (first or stages is passes[start][3])
+        assert first or all(s is not stages for _, _, _, s in passes[:start])
 
 
 def test_label_config_rejects_bad_values():

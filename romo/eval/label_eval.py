@@ -10,9 +10,10 @@ every routed point in the hand nets, without the wrist routing and without the r
 hand frames change network stages, so each costs one more pass (the wrist routing's is
 the full model's again unless the hand net has wrist labels). With the hand net's adaptation
 to the take (LabelConfig.hand_adaptation, the default), a network configuration's
-confidences are those of the second pass, whose hand net is adapted on the labels of
+confidences are those of the last pass, whose hand net is adapted on the labels of
 the first pass under the labeling stage of the first row with that configuration (the
-full row's, for every row in ABLATIONS): the rows that change the labeling stage alone
+full row's, for every row in ABLATIONS), and again on those of each pass after it
+(HandAdaptation.rounds): the rows that change the labeling stage alone
 share those confidences, so that they differ from the full row by their stage in the
 final pass alone, and the row without the adaptation is that first pass. The
 adaptation's steps draw their clouds at random, and adaptation_seed_scores gives the full
@@ -131,7 +132,7 @@ def adaptation_seed_scores(model, takes, parts: np.ndarray, seeds, config: Label
     clouds drawn by that seed (HandAdaptation.seed; config's own seed gives evaluate's
     figures for config). The draws alone move a hard take's hand F1 by a few points (the
     model card), so a margin smaller than their spread says little. Each take's first
-    pass runs once; each seed costs the adaptation and a second pass. parts: (N,) part id
+    pass runs once; each seed costs the adaptation's rounds and their passes. parts: (N,) part id
     of each label (0 body, 1/2 hands)."""
     seeds = list(seeds)
     adaptation = config.hand_adaptation if model.staged else None
@@ -145,7 +146,7 @@ def adaptation_seed_scores(model, takes, parts: np.ndarray, seeds, config: Label
         raw = RawTake(take.points, take.offsets, take.rate)
         first = _first_pass(model, raw, config, parts)
         for s, draw in draws.items():
-            c, f = _second_pass(model, raw, config, first, draw)
+            c, f = _adapted_passes(model, raw, config, parts, first, draw)
             pred[s].append(labels_from_confidences(raw, c, f, names, config, parts).point_labels)
     t = np.concatenate([take.labels for take in takes])
     body, hands = np.nonzero(parts == 0)[0], np.nonzero(parts > 0)[0]
@@ -180,15 +181,16 @@ def take_labels(model, take, parts: np.ndarray, configs=ABLATIONS) -> dict[str, 
 
 def _network_run(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray, runs: dict):
     """(confidences, features) of a take under cfg's network stages, as label_take's last
-    pass gives them: with cfg.hand_adaptation (and a staged model), the second pass, with
-    the hand net adapted on the labels cfg gives on the first; that first pass is also
+    pass gives them: with cfg.hand_adaptation (and a staged model), the last pass, with
+    the hand net adapted on the labels cfg gives on the first (and on each later pass's,
+    _adapted_passes); that first pass is also
     kept in runs under its own network stages (the row without adaptation)."""
     adaptation = cfg.hand_adaptation if model.staged else None
     if adaptation is None:
         return network_confidences(model, raw, cfg)
     first = _first_pass(model, raw, cfg, parts)
     runs.setdefault(dataclasses.replace(cfg, hand_adaptation=None).network_stages(), first[:2])
-    return _second_pass(model, raw, cfg, first, adaptation)
+    return _adapted_passes(model, raw, cfg, parts, first, adaptation)
 
 
 def _first_pass(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray):
@@ -201,13 +203,20 @@ def _first_pass(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray):
     return conf, feats, clouds, labels, stages
 
 
-def _second_pass(model, raw: RawTake, cfg: LabelConfig, first, adaptation):
-    """(confidences, features) of the pass with the hand net adapted (adaptation) on a
-    _first_pass's clouds and labels, reusing its body stages as label_take does; the
-    first pass's own when nothing was adapted."""
+def _adapted_passes(model, raw: RawTake, cfg: LabelConfig, parts: np.ndarray, first, adaptation):
+    """(confidences, features) of the last pass with the hand net adapted (adaptation, its
+    rounds) on a _first_pass's clouds and labels, reusing its body stages as label_take
+    does; the first pass's own when nothing was adapted. parts: (N,) part id of each label."""
     conf, feats, clouds, labels, stages = first
-    adapted = adapted_model(model, clouds, labels, adaptation)
-    return (conf, feats) if adapted is model else network_confidences(adapted, raw, cfg, None, stages)
+    for round_ in range(adaptation.rounds):
+        adapted = adapted_model(model, clouds, labels, adaptation)
+        if adapted is model:
+            break
+        model = adapted
+        conf, feats = network_confidences(model, raw, cfg, None, stages)
+        if round_ < adaptation.rounds - 1:
+            labels = labels_from_confidences(raw, conf, feats, tuple(model.marker_names), cfg, parts).point_labels
+    return conf, feats
 
 
 def format_table(results) -> str:

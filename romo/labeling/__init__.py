@@ -9,7 +9,7 @@ markers a first pass found), turns.py (the guard on the body aligner's turns), r
 (the take-level check of the labels against rigid marker pairs), continuity.py (the
 check of each label against its own path through the frames around), sides.py (the
 thumb-side test, off by default), adaptation.py (the hand net adapted to each take on a
-first pass's labels, for the second pass),
+pass's labels, for the passes after the first),
 tracklets.py (the tracklet stage and its frame-rate rule) and model.py (the bundle of
 trained networks, its file, and the default model).
 docs/labeling.md describes the whole stage.

@@ -8,7 +8,9 @@ the net's single frames (RoMo Sec. 3.1's single-frame accuracy against its track
 figures). So after a first pass, a copy of the hand net takes a few Adam steps on the
 hand clouds that pass fed it, with the labels the pass ended with as targets (RoMo
 Sec. 3.1's weighted negative log-likelihood, as in training), and a second pass labels
-the take with it. The shipped net is never changed.
+the take with it; as shipped, the copy takes the same steps again with the second pass's
+labels as targets, and a third pass labels the take (HandAdaptation.rounds). The
+shipped net is never changed.
 
 HandClouds collects the clouds during the first pass (every k-th frame, so that memory
 stays bounded on long takes), hand_targets turns the pass's labels into the hand net's
@@ -35,11 +37,14 @@ class HandAdaptation:
     bounds memory and the steps' reach on long takes; null_weight: the weight of the
     dustbin's entries in the loss (LabelerTrainConfig.null_weight, as the hand net was
     trained); seed: the draw of each step's clouds (the labels do not depend on
-    LabelConfig.workers); reuse_frames: the second pass takes the first pass's body stage
+    LabelConfig.workers); reuse_frames: the later passes take the first pass's body stage
     (networks.BodyStages: the root rotations, and the segmentation, body net and hand
     frames of the batches of at most this many frames, about 59 KB a frame at 80
     points) instead of working it out again, and runs the hand net alone there; the
-    labels are the same whatever its value (0: the rotations only).
+    labels are the same whatever its value (0: the rotations only); rounds: how many
+    times the net is adapted, each round from the last round's net on the labels of the
+    pass it gave, on the first pass's clouds and body stage (1: one adaptation, a second
+    pass; 2: adapted again on the second pass's labels, a third pass).
 
     The settings were chosen on training-split takes (seeds 777,000 + i, 600 frames;
     docs/labeling.md, stage 9): as shipped, 100 steps at 1e-4 on 32 clouds raise hand F1
@@ -47,7 +52,12 @@ class HandAdaptation:
     on 12 grab takes of grasps that a hand net trained on four of the six training
     grasps never saw; 64 clouds per step gave 95.52 and 86.18 at about 1.7 times the
     steps' cost. Another seed moves a hard take's hand F1 by up to 3-4 points (the
-    model card's held-out table)."""
+    model card's held-out table). A second round (rounds = 2, from the twenty-seventh
+    release) took grab hands on those sets, seeds 0 and 1, from 86.37 and 86.17 to 87.05
+    and 86.76 on the unseen grasps and from 94.80 and 95.27 to 95.39 and 95.42 with
+    procedural fingers (the seen grasps: 95.81 and 95.38 against 95.52 and 95.45), and
+    `romo eval select`'s pooled hand F1 from 97.44 to 97.70 (grasps) and from 96.59 to
+    96.77 (procedural fingers), for one more set of steps and one more pass."""
 
     steps: int = 100
     lr: float = 1e-4
@@ -56,6 +66,7 @@ class HandAdaptation:
     null_weight: float = 0.1
     seed: int = 0
     reuse_frames: int = 4096
+    rounds: int = 2
 
     def __post_init__(self):
         def whole(v, low):
@@ -69,6 +80,7 @@ class HandAdaptation:
             "null_weight": (self.null_weight, "in (0, 1]", 0 < self.null_weight <= 1),
             "seed": (self.seed, "an int >= 0", whole(self.seed, 0)),
             "reuse_frames": (self.reuse_frames, "an int >= 0", whole(self.reuse_frames, 0)),
+            "rounds": (self.rounds, "an int >= 1", whole(self.rounds, 1)),
         }
         for name, (value, expected, ok) in checks.items():
             if not ok:

@@ -98,9 +98,12 @@ class LabelConfig:
         hands whose fitted frame moved since the pass before.
     hand_adaptation: after a first pass over the take, a copy of the hand net is adapted
         to the take on the hand clouds that pass fed it and the labels it ended with, and a
-        second pass labels the take with it (romo.labeling.adaptation; pipeline.label_take);
-        None: one pass. The networks then run twice, and the adaptation's steps take a
-        few seconds per take whatever its length.
+        second pass labels the take with it; as shipped (HandAdaptation.rounds = 2) the copy
+        is adapted again on the second pass's labels and a third pass labels the take
+        (romo.labeling.adaptation; pipeline.label_take); None: one pass. The passes after
+        the first run the hand net and the stages after the networks alone (their body
+        stage kept from the first), and each round's steps take a few seconds per take
+        whatever its length.
     """
 
     batch_frames: int = 256

@@ -12,7 +12,7 @@ the dustbin, and its features for the tracklets.
 network_batches yields them batch by batch (side by side on the cores: workers);
 network_confidences gathers a whole take's for evaluation. Steps 1-3 and the hand
 frames of step 4 do not depend on the hand net: a BodyStages keeps them from one pass
-for the next, which only changes the hand net (the adaptation's second pass).
+for the next, which only changes the hand net (the adaptation's later passes).
 """
 from __future__ import annotations
 
@@ -624,12 +624,12 @@ def _whole_batch(model, pts: np.ndarray, mask: np.ndarray, config: LabelConfig, 
 
 
 class BodyStages:
-    """What a pass of a staged model's network stage would work out again in a second pass
+    """What a pass of a staged model's network stage would work out again in a later pass
     with another hand net (the adaptation's, adaptation.py): the take's root rotations
     (body_rotations, (T, 3, 3)) and, for at most max_frames frames, each batch's stage
     before the hand net (_body_stage: the aligned frames' segmentation, the body net, the
     hand frames), about 59 KB a frame at 80 points. network_batches keeps them in the
-    first pass and takes them in the next, which then runs the hand net alone on those
+    first pass and takes them in each pass after it, which then runs the hand net alone on those
     batches and the whole network stage on the rest; the answers are the same either way.
 
     Good for one take, one config and the body stages of one model: a pass with a model
@@ -662,7 +662,7 @@ class BodyStages:
                 return
         kept_objects, kept_settings = self._owner
         if not (all(a is b for a, b in zip(objects, kept_objects)) and settings == kept_settings):
-            raise ValueError("BodyStages: kept for another take, config or model's body stages; a second pass "
+            raise ValueError("BodyStages: kept for another take, config or model's body stages; a later pass "
                              "may change the hand net and config.hand_adaptation only")
 
     def batch(self, t0: int) -> _BodyStage | None:

@@ -25,7 +25,9 @@
 8. with config.hand_adaptation, a copy of the hand net adapted to the take on the hand
    clouds of steps 1-7 and the labels they gave (adaptation.py), and steps 1-7 again
    with it; steps 1-3 and step 4's hand frames come back from the first pass where it
-   kept them (networks.BodyStages, HandAdaptation.reuse_frames).
+   kept them (networks.BodyStages, HandAdaptation.reuse_frames); once per round
+   (HandAdaptation.rounds, 2 as shipped), each round adapting the last round's net again
+   on the labels of the pass it gave (the first pass's clouds).
 
 A single whole-cloud net (the SOMA-like baseline) replaces 2-4 when the model has one.
 Steps 1-4 are the network stage (networks.py: network_batches), 5-7 the labeling stage
@@ -104,7 +106,7 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
     stays bounded on long takes: the networks' confidences and features live for one
     batch of config.batch_frames frames (label_batches), and with config.hand_adaptation
     the first pass keeps the hand clouds of at most its max_frames frames and, for the
-    second pass, the body stage of at most its reuse_frames frames (networks.BodyStages)."""
+    passes after it, the body stage of at most its reuse_frames frames (networks.BodyStages)."""
     check_metres(raw)
     if model is None:
         from romo.labeling.model import load_model
@@ -116,11 +118,15 @@ def label_take(raw: RawTake, model=None, config: LabelConfig = LabelConfig()) ->
     labeled = _one_pass(raw, model, config, clouds, stages)
     if adaptation is None:
         return labeled
-    adapted = adapted_model(model, clouds, labeled.point_labels, adaptation)
-    del clouds  # the second pass needs them no more: freed before it runs
-    if adapted is model:  # nothing adapted: the same labels
-        return labeled
-    return _one_pass(raw, adapted, config, body_stages=stages)
+    for round_ in range(adaptation.rounds):
+        adapted = adapted_model(model, clouds, labeled.point_labels, adaptation)
+        if adapted is model:  # nothing adapted: the same labels
+            return labeled
+        model = adapted
+        if round_ == adaptation.rounds - 1:
+            del clouds  # the last pass needs them no more: freed before it runs
+        labeled = _one_pass(raw, model, config, body_stages=stages)
+    return labeled
 
 
 def _one_pass(raw: RawTake, model, config: LabelConfig, hand_clouds: HandClouds | None = None,
